@@ -1,0 +1,65 @@
+"""The ``skoop`` command."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+from importlib.metadata import PackageNotFoundError, version
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """Print versions and check that the native core loads."""
+    from skoop import __version__, _native
+
+    print(f"skoop {__version__} (native core {_native.__version__}: {_native.__file__})")
+    print(f"python {platform.python_version()} on {platform.machine()}, {os.cpu_count()} CPUs")
+    for dist in ["numpy", "torch", "mujoco", "rsl-rl-lib", "tensorboard"]:
+        try:
+            print(f"  {dist} {version(dist)}")
+        except PackageNotFoundError:
+            print(f"  {dist} not installed")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    if args.threads:
+        # read by the native thread pool on first use, so set before any call
+        os.environ["RAYON_NUM_THREADS"] = str(args.threads)
+    from skoop.bench import native
+
+    sizes = native.Sizes.quick() if args.quick else native.Sizes()
+    results = native.run(sizes, seed=args.seed, progress=lambda m: print(m, file=sys.stderr, flush=True))
+    print(native.format_table(results))
+    if args.json:
+        with open(args.json, "w") as f:
+            f.write(native.to_json(results, sizes))
+        print(f"wrote {args.json}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="skoop", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("info", help="versions and a native-core check")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("bench", help="benchmarks against baselines measured in the same run")
+    p.add_argument("suite", choices=["native"], help="what to benchmark")
+    p.add_argument("--quick", action="store_true", help="small sizes (seconds instead of a minute)")
+    p.add_argument("--threads", type=int, default=0, help="native threads (default: all cores)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
+    p.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

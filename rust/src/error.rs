@@ -1,0 +1,51 @@
+//! One error type for the whole core. Every fallible entry point returns it, so
+//! the Python bindings can turn it into the matching Python exception instead
+//! of panicking across the FFI boundary.
+
+use std::fmt;
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Error {
+    /// A value, shape or size that the operation cannot accept.
+    InvalidArgument(String),
+    /// An index outside the valid range.
+    IndexOutOfRange(String),
+    /// NaN or infinity where finite numbers are required.
+    NonFinite(String),
+    /// A numerical routine failed (no convergence, overflow, ill-conditioning).
+    Numerical(String),
+}
+
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::InvalidArgument(m)
+            | Error::IndexOutOfRange(m)
+            | Error::NonFinite(m)
+            | Error::Numerical(m) => f.write_str(m),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+pub(crate) fn invalid(msg: impl Into<String>) -> Error {
+    Error::InvalidArgument(msg.into())
+}
+
+/// Fails with a message naming `what` if any value is NaN or infinite.
+pub(crate) fn ensure_finite<T: Into<f64> + Copy>(values: &[T], what: &str) -> Result<()> {
+    // Branch-free per chunk so the compiler vectorises it; locate the culprit
+    // only once a chunk is known to hold one.
+    let chunk_ok = |c: &[T]| c.iter().fold(true, |ok, v| ok & (*v).into().is_finite());
+    if values.chunks(4096).all(chunk_ok) {
+        return Ok(());
+    }
+    let i = values.iter().position(|v| !(*v).into().is_finite()).unwrap_or(0);
+    Err(Error::NonFinite(format!(
+        "{what} contains a non-finite value ({}) at flat index {i}",
+        values[i].into()
+    )))
+}

@@ -1,0 +1,88 @@
+//! Argument checking shared by the bindings: every message names the argument
+//! and what was expected, so a caller never has to guess what was wrong.
+
+use numpy::prelude::*;
+use numpy::{Element, PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArray};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use std::borrow::Cow;
+
+/// A borrowed numpy array of exactly element type `T`.
+pub fn typed<'py, T: Element>(
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    dtype: &str,
+) -> PyResult<PyReadonlyArrayDyn<'py, T>> {
+    if let Ok(a) = obj.cast::<PyArrayDyn<T>>() {
+        return Ok(a.readonly());
+    }
+    Err(wrong_type(obj, name, dtype))
+}
+
+fn wrong_type(obj: &Bound<'_, PyAny>, name: &str, dtype: &str) -> PyErr {
+    match obj.cast::<PyUntypedArray>() {
+        Ok(a) => PyTypeError::new_err(format!(
+            "{name} must be a numpy array of dtype {dtype}, got dtype {}",
+            a.dtype()
+        )),
+        Err(_) => PyTypeError::new_err(format!(
+            "{name} must be a numpy array of dtype {dtype}, got {}",
+            obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into())
+        )),
+    }
+}
+
+/// Float values widened to f64 (exact for float32), with their shape. Other
+/// dtypes are refused rather than silently converted.
+pub fn floats_f64(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
+        let a = a.readonly();
+        return Ok((contiguous(&a).into_owned(), a.shape().to_vec()));
+    }
+    if let Ok(a) = obj.cast::<PyArrayDyn<f32>>() {
+        let a = a.readonly();
+        return Ok((contiguous(&a).iter().map(|&v| v as f64).collect(), a.shape().to_vec()));
+    }
+    Err(wrong_type(obj, name, "float64 (or float32)"))
+}
+
+/// The array's values in C order, borrowed when the array is C-contiguous.
+/// (`as_slice` alone also accepts Fortran order, which would scramble rows.)
+pub fn contiguous<'a, T: Element + Clone>(a: &'a PyReadonlyArrayDyn<'_, T>) -> Cow<'a, [T]> {
+    if a.is_c_contiguous() {
+        if let Ok(s) = a.as_slice() {
+            return Cow::Borrowed(s);
+        }
+    }
+    Cow::Owned(a.as_array().iter().cloned().collect())
+}
+
+/// Checks `shape` against `expected`, where `None` accepts any length.
+pub fn check_shape(name: &str, shape: &[usize], expected: &[Option<usize>]) -> PyResult<()> {
+    let ok = shape.len() == expected.len()
+        && shape.iter().zip(expected).all(|(s, e)| e.is_none_or(|e| *s == e));
+    if ok {
+        return Ok(());
+    }
+    let want: Vec<String> = expected
+        .iter()
+        .map(|e| e.map_or_else(|| "k".to_string(), |v| v.to_string()))
+        .collect();
+    Err(PyValueError::new_err(format!(
+        "{name} must have shape ({}{}), got {shape:?}",
+        want.join(", "),
+        if want.len() == 1 { "," } else { "" }
+    )))
+}
+
+/// A count from Python, refusing negatives with a message naming it.
+pub fn count(name: &str, v: i64, min: i64) -> PyResult<usize> {
+    if v < min {
+        return Err(PyValueError::new_err(format!("{name} must be at least {min}, got {v}")));
+    }
+    usize::try_from(v).map_err(|_| PyValueError::new_err(format!("{name} = {v} is too large")))
+}
+
+pub fn parse_seed(v: i64) -> PyResult<u64> {
+    u64::try_from(v).map_err(|_| PyValueError::new_err(format!("seed must be non-negative, got {v}")))
+}

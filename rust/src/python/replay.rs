@@ -1,0 +1,235 @@
+use super::convert::{check_shape, contiguous, count, floats_f64, parse_seed, typed};
+use crate::replay::{ReplayConfig, ReplayState, SequenceReplay};
+use numpy::ndarray::{Array1, Array2, Array3};
+use numpy::prelude::*;
+use numpy::{Element, PyArray1};
+use pyo3::exceptions::{PyKeyError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// Version of the `state_dict` layout, checked on load.
+const STATE_FORMAT: i64 = 1;
+
+/// Prioritized replay of (H+1)-state windows of single env trajectories.
+///
+/// `capacity` counts stored env-steps over all envs (each env keeps
+/// `capacity // num_envs`). See the module documentation of `skoop._native`.
+#[pyclass(name = "SequenceReplay", module = "skoop._native")]
+pub struct PySequenceReplay {
+    buf: SequenceReplay,
+}
+
+#[pymethods]
+impl PySequenceReplay {
+    #[new]
+    #[pyo3(signature = (capacity, num_envs, state_dim, action_dim, horizon, alpha=0.6, eps=1e-6))]
+    fn new(
+        capacity: i64,
+        num_envs: i64,
+        state_dim: i64,
+        action_dim: i64,
+        horizon: i64,
+        alpha: f64,
+        eps: f64,
+    ) -> PyResult<Self> {
+        let cfg = ReplayConfig {
+            capacity: count("capacity", capacity, 1)?,
+            num_envs: count("num_envs", num_envs, 1)?,
+            state_dim: count("state_dim", state_dim, 1)?,
+            action_dim: count("action_dim", action_dim, 1)?,
+            horizon: count("horizon", horizon, 1)?,
+            alpha,
+            eps,
+        };
+        Ok(Self { buf: SequenceReplay::new(cfg)? })
+    }
+
+    /// Appends one env-step of all envs: states float32[num_envs, state_dim],
+    /// actions float32[num_envs, action_dim] (the action taken in each state),
+    /// episode_starts bool[num_envs] (True where the state begins an episode).
+    fn add(
+        &mut self,
+        py: Python<'_>,
+        states: &Bound<'_, PyAny>,
+        actions: &Bound<'_, PyAny>,
+        episode_starts: &Bound<'_, PyAny>,
+    ) -> PyResult<()> {
+        let c = *self.buf.config();
+        let s = typed::<f32>(states, "states", "float32")?;
+        check_shape("states", s.shape(), &[Some(c.num_envs), Some(c.state_dim)])?;
+        let a = typed::<f32>(actions, "actions", "float32")?;
+        check_shape("actions", a.shape(), &[Some(c.num_envs), Some(c.action_dim)])?;
+        let e = typed::<bool>(episode_starts, "episode_starts", "bool")?;
+        check_shape("episode_starts", e.shape(), &[Some(c.num_envs)])?;
+        let (s, a, e) = (contiguous(&s), contiguous(&a), contiguous(&e));
+        let buf = &mut self.buf;
+        py.detach(|| buf.add(&s, &a, &e))?;
+        Ok(())
+    }
+
+    /// A prioritized minibatch: dict(states float32[B, H+1, d], actions
+    /// float32[B, H, m], weights float32[B], ids int64[B]). The weights are
+    /// (N P(i))^-beta normalised by their maximum in the batch.
+    fn sample<'py>(&self, py: Python<'py>, batch_size: i64, beta: f64, seed: i64) -> PyResult<Bound<'py, PyDict>> {
+        let batch_size = count("batch_size", batch_size, 1)?;
+        let seed = parse_seed(seed)?;
+        let buf = &self.buf;
+        let b = py.detach(|| buf.sample(batch_size, beta, seed))?;
+        let c = buf.config();
+        let (h, d, m) = (c.horizon, c.state_dim, c.action_dim);
+        let out = PyDict::new(py);
+        out.set_item("states", Array3::from_shape_vec((batch_size, h + 1, d), b.states).map_err(shape_bug)?.into_pyarray(py))?;
+        out.set_item("actions", Array3::from_shape_vec((batch_size, h, m), b.actions).map_err(shape_bug)?.into_pyarray(py))?;
+        out.set_item("weights", PyArray1::from_vec(py, b.weights))?;
+        out.set_item("ids", PyArray1::from_vec(py, b.ids))?;
+        Ok(out)
+    }
+
+    /// Sets priority (loss + eps)^alpha per window id (int64[k], float[k]).
+    /// Returns how many were written: ids of windows overwritten since they
+    /// were sampled are skipped.
+    fn update_priorities(&mut self, ids: &Bound<'_, PyAny>, losses: &Bound<'_, PyAny>) -> PyResult<usize> {
+        let ids = typed::<i64>(ids, "ids", "int64")?;
+        check_shape("ids", ids.shape(), &[None])?;
+        let (losses, shape) = floats_f64(losses, "losses")?;
+        check_shape("losses", &shape, &[Some(ids.len())])?;
+        Ok(self.buf.update_priorities(&contiguous(&ids), &losses)?)
+    }
+
+    fn __len__(&self) -> usize {
+        self.buf.len()
+    }
+
+    #[getter]
+    fn capacity(&self) -> usize {
+        self.buf.config().capacity
+    }
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.buf.config().num_envs
+    }
+    #[getter]
+    fn state_dim(&self) -> usize {
+        self.buf.config().state_dim
+    }
+    #[getter]
+    fn action_dim(&self) -> usize {
+        self.buf.config().action_dim
+    }
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.buf.config().horizon
+    }
+    #[getter]
+    fn alpha(&self) -> f64 {
+        self.buf.config().alpha
+    }
+    #[getter]
+    fn eps(&self) -> f64 {
+        self.buf.config().eps
+    }
+    /// Env-steps appended so far (all envs at once count as one).
+    #[getter]
+    fn steps_added(&self) -> u64 {
+        self.buf.steps_added()
+    }
+    #[getter]
+    fn slots_per_env(&self) -> usize {
+        self.buf.slots_per_env()
+    }
+    #[getter]
+    fn total_priority(&self) -> f64 {
+        self.buf.total_priority()
+    }
+    /// The priority the next new window will get (the current maximum).
+    #[getter]
+    fn new_window_priority(&self) -> f64 {
+        self.buf.new_window_priority()
+    }
+
+    /// The full state as a dict of numbers and numpy arrays, for checkpoints.
+    fn state_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let st = self.buf.state();
+        let c = st.config;
+        let (s, n) = (self.buf.slots_per_env(), c.num_envs);
+        let d = PyDict::new(py);
+        d.set_item("format", STATE_FORMAT)?;
+        d.set_item("capacity", c.capacity)?;
+        d.set_item("num_envs", n)?;
+        d.set_item("state_dim", c.state_dim)?;
+        d.set_item("action_dim", c.action_dim)?;
+        d.set_item("horizon", c.horizon)?;
+        d.set_item("alpha", c.alpha)?;
+        d.set_item("eps", c.eps)?;
+        d.set_item("steps_added", st.steps_added)?;
+        d.set_item("states", Array3::from_shape_vec((s, n, c.state_dim), st.states).map_err(shape_bug)?.into_pyarray(py))?;
+        d.set_item("actions", Array3::from_shape_vec((s, n, c.action_dim), st.actions).map_err(shape_bug)?.into_pyarray(py))?;
+        d.set_item("episode_starts", Array2::from_shape_vec((s, n), st.episode_starts).map_err(shape_bug)?.into_pyarray(py))?;
+        d.set_item("steps_in_episode", Array1::from_vec(st.steps_in_episode).into_pyarray(py))?;
+        d.set_item("priorities", Array1::from_vec(st.priorities).into_pyarray(py))?;
+        d.set_item("valid", Array1::from_vec(st.valid).into_pyarray(py))?;
+        Ok(d)
+    }
+
+    /// Rebuilds a buffer from `state_dict()`'s output, checking its consistency.
+    #[staticmethod]
+    fn from_state_dict(state: &Bound<'_, PyDict>) -> PyResult<Self> {
+        let format: i64 = item(state, "format")?.extract()?;
+        if format != STATE_FORMAT {
+            return Err(PyValueError::new_err(format!(
+                "replay state has format {format}; this version reads format {STATE_FORMAT}"
+            )));
+        }
+        let config = ReplayConfig {
+            capacity: item(state, "capacity")?.extract()?,
+            num_envs: item(state, "num_envs")?.extract()?,
+            state_dim: item(state, "state_dim")?.extract()?,
+            action_dim: item(state, "action_dim")?.extract()?,
+            horizon: item(state, "horizon")?.extract()?,
+            alpha: item(state, "alpha")?.extract()?,
+            eps: item(state, "eps")?.extract()?,
+        };
+        let st = ReplayState {
+            config,
+            steps_added: item(state, "steps_added")?.extract()?,
+            states: flat::<f32>(state, "states", "float32")?,
+            actions: flat::<f32>(state, "actions", "float32")?,
+            episode_starts: flat::<bool>(state, "episode_starts", "bool")?,
+            steps_in_episode: flat::<u64>(state, "steps_in_episode", "uint64")?,
+            priorities: flat::<f64>(state, "priorities", "float64")?,
+            valid: flat::<bool>(state, "valid", "bool")?,
+        };
+        Ok(Self { buf: SequenceReplay::from_state(st)? })
+    }
+
+    /// Pickling (and so torch.save) goes through `state_dict`.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyDict>,))> {
+        let ctor = slf.get_type().getattr("from_state_dict")?;
+        Ok((ctor, (slf.borrow().state_dict(slf.py())?,)))
+    }
+
+    fn __repr__(&self) -> String {
+        let c = self.buf.config();
+        format!(
+            "SequenceReplay(capacity={}, num_envs={}, state_dim={}, action_dim={}, horizon={}, \
+             alpha={}, eps={}; {} windows, {} steps added)",
+            c.capacity, c.num_envs, c.state_dim, c.action_dim, c.horizon, c.alpha, c.eps,
+            self.buf.len(), self.buf.steps_added()
+        )
+    }
+}
+
+fn item<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
+    d.get_item(key)?
+        .ok_or_else(|| PyKeyError::new_err(format!("replay state is missing the key '{key}'")))
+}
+
+fn flat<T: Element + Clone>(d: &Bound<'_, PyDict>, key: &str, dtype: &str) -> PyResult<Vec<T>> {
+    let obj = item(d, key)?;
+    let a = typed::<T>(&obj, &format!("replay state '{key}'"), dtype)?;
+    Ok(contiguous(&a).into_owned())
+}
+
+fn shape_bug(e: impl std::fmt::Display) -> PyErr {
+    pyo3::exceptions::PyRuntimeError::new_err(format!("internal shape error: {e}"))
+}

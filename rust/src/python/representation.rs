@@ -1,0 +1,191 @@
+use super::convert::{check_shape, contiguous, floats_f64, typed};
+use crate::representation::{Element as RepElement, Representation};
+use numpy::ndarray::Array2;
+use numpy::prelude::*;
+use numpy::{Element, PyArray1, PyArray2, PyArrayDyn};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+
+/// A representation matrix rho (d x d) of one group element, applied to
+/// batches of vectors x (..., d): out = x @ rho.T. Signed permutations
+/// ((rho x)_i = signs[i] * x[perm[i]]) are detected and applied as a gather.
+#[pyclass(name = "Representation", module = "skoop._native", frozen)]
+pub struct PyRepresentation {
+    rep: Representation,
+}
+
+#[pymethods]
+impl PyRepresentation {
+    /// From a square float matrix (float64 or float32).
+    #[new]
+    fn new(matrix: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let (m, shape) = floats_f64(matrix, "matrix")?;
+        check_shape("matrix", &shape, &[None, None])?;
+        if shape[0] != shape[1] {
+            return Err(PyValueError::new_err(format!("matrix must be square, got shape {shape:?}")));
+        }
+        Ok(Self { rep: Representation::from_matrix(shape[0], m)? })
+    }
+
+    /// (rho x)_i = signs[i] * x[perm[i]]; perm int64[d], signs float[d] of +-1.
+    #[staticmethod]
+    fn signed_perm(perm: &Bound<'_, PyAny>, signs: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let p = typed::<i64>(perm, "perm", "int64")?;
+        check_shape("perm", p.shape(), &[None])?;
+        let (s, shape) = floats_f64(signs, "signs")?;
+        check_shape("signs", &shape, &[Some(p.len())])?;
+        Ok(Self { rep: Representation::signed_perm(&contiguous(&p), &s)? })
+    }
+
+    #[getter]
+    fn dim(&self) -> usize {
+        self.rep.dim()
+    }
+
+    #[getter]
+    fn is_signed_permutation(&self) -> bool {
+        self.rep.as_signed_perm().is_some()
+    }
+
+    /// int64[d] for a signed permutation, else None.
+    #[getter]
+    fn perm<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<i64>>> {
+        self.rep
+            .as_signed_perm()
+            .map(|sp| PyArray1::from_vec(py, sp.perm.iter().map(|&j| j as i64).collect()))
+    }
+
+    /// float64[d] of +-1 for a signed permutation, else None.
+    #[getter]
+    fn signs<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
+        self.rep.as_signed_perm().map(|sp| PyArray1::from_slice(py, &sp.signs))
+    }
+
+    /// The dense matrix, float64[d, d].
+    fn matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let d = self.rep.dim();
+        let m = Array2::from_shape_vec((d, d), self.rep.matrix().to_vec())
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        Ok(m.into_pyarray(py))
+    }
+
+    #[pyo3(signature = (atol=1e-10))]
+    fn is_orthogonal(&self, atol: f64) -> bool {
+        self.rep.is_orthogonal(atol)
+    }
+
+    /// self o other (matrix product self @ other).
+    fn compose(&self, other: &PyRepresentation) -> PyResult<Self> {
+        Ok(Self { rep: self.rep.compose(&other.rep)? })
+    }
+
+    /// Block-diagonal sum [[self, 0], [0, other]].
+    fn direct_sum(&self, other: &PyRepresentation) -> Self {
+        Self { rep: self.rep.direct_sum(&other.rep) }
+    }
+
+    /// rho applied to every vector of x (..., d), float32 or float64; returns a
+    /// new array of the same shape and dtype.
+    fn apply<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+        if let Ok(a) = x.cast::<PyArrayDyn<f32>>() {
+            return Ok(self.apply_new::<f32>(py, a)?.into_any());
+        }
+        if let Ok(a) = x.cast::<PyArrayDyn<f64>>() {
+            return Ok(self.apply_new::<f64>(py, a)?.into_any());
+        }
+        Err(dtype_error("x", x))
+    }
+
+    /// Writes rho applied to x into `out` (C-contiguous, same shape and dtype
+    /// as x, not overlapping x).
+    fn apply_into(&self, py: Python<'_>, x: &Bound<'_, PyAny>, out: &Bound<'_, PyAny>) -> PyResult<()> {
+        if let (Ok(a), Ok(o)) = (x.cast::<PyArrayDyn<f32>>(), out.cast::<PyArrayDyn<f32>>()) {
+            return self.apply_existing::<f32>(py, a, o);
+        }
+        if let (Ok(a), Ok(o)) = (x.cast::<PyArrayDyn<f64>>(), out.cast::<PyArrayDyn<f64>>()) {
+            return self.apply_existing::<f64>(py, a, o);
+        }
+        Err(PyTypeError::new_err(
+            "x and out must be numpy arrays of the same dtype, float32 or float64",
+        ))
+    }
+
+    fn __repr__(&self) -> String {
+        let kind = if self.rep.as_signed_perm().is_some() { "signed permutation" } else { "dense" };
+        format!("Representation(dim={}, {kind})", self.rep.dim())
+    }
+}
+
+impl PyRepresentation {
+    fn check_last_dim(&self, name: &str, shape: &[usize]) -> PyResult<()> {
+        if shape.last() != Some(&self.rep.dim()) {
+            return Err(PyValueError::new_err(format!(
+                "{name} must have shape (..., {}), got {shape:?}",
+                self.rep.dim()
+            )));
+        }
+        Ok(())
+    }
+
+    fn apply_new<'py, T: RepElement + Element>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyArrayDyn<T>>,
+    ) -> PyResult<Bound<'py, PyArrayDyn<T>>> {
+        let xr = x.readonly();
+        self.check_last_dim("x", xr.shape())?;
+        // numpy's allocator, not a Vec: numpy asks for huge pages on large
+        // arrays, which halves the cost of first touching a fresh output.
+        // SAFETY: every element is written by `apply` before Python sees it;
+        // on error the array is dropped unread.
+        let out = unsafe { PyArrayDyn::<T>::new(py, xr.shape(), false) };
+        let mut ow = out.readwrite();
+        let os = ow.as_slice_mut().map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let xs = contiguous(&xr);
+        let rep = &self.rep;
+        py.detach(|| rep.apply(&xs, os))?;
+        drop(ow);
+        Ok(out)
+    }
+
+    fn apply_existing<T: RepElement + Element>(
+        &self,
+        py: Python<'_>,
+        x: &Bound<'_, PyArrayDyn<T>>,
+        out: &Bound<'_, PyArrayDyn<T>>,
+    ) -> PyResult<()> {
+        if x.is(out) {
+            return Err(PyValueError::new_err("out must not be the same array as x"));
+        }
+        let xr = x.readonly();
+        self.check_last_dim("x", xr.shape())?;
+        if out.shape() != xr.shape() {
+            return Err(PyValueError::new_err(format!(
+                "out must have the shape of x {:?}, got {:?}",
+                xr.shape(),
+                out.shape()
+            )));
+        }
+        if !out.is_c_contiguous() {
+            return Err(PyValueError::new_err("out must be C-contiguous"));
+        }
+        let mut ow = out
+            .try_readwrite()
+            .map_err(|e| PyValueError::new_err(format!("out cannot be written: {e}")))?;
+        let os = ow
+            .as_slice_mut()
+            .map_err(|_| PyValueError::new_err("out must be C-contiguous"))?;
+        let xs = contiguous(&xr);
+        let rep = &self.rep;
+        py.detach(|| rep.apply(&xs, os))?;
+        Ok(())
+    }
+}
+
+fn dtype_error(name: &str, obj: &Bound<'_, PyAny>) -> PyErr {
+    let got = obj
+        .getattr("dtype")
+        .map(|d| d.to_string())
+        .unwrap_or_else(|_| obj.get_type().to_string());
+    PyTypeError::new_err(format!("{name} must be a float32 or float64 numpy array, got {got}"))
+}

@@ -1,0 +1,44 @@
+"""The `skoop` command."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from skoop import cli
+
+
+def test_info_reports_versions_and_the_native_core(capsys):
+    assert cli.main(["info"]) == 0
+    out = capsys.readouterr().out
+    assert "native core" in out and "numpy" in out
+
+
+def test_bench_native_quick_writes_every_case(tmp_path, capsys):
+    path = tmp_path / "bench.json"
+    assert cli.main(["bench", "native", "--quick", "--json", str(path)]) == 0
+    report = json.loads(path.read_text())
+    cases = [r["case"] for r in report["results"]]
+    for word in ["sum-tree", "SequenceReplay", "mirror", "eigvals", "controllability"]:
+        assert any(word in c for c in cases), word
+    for r in report["results"]:
+        assert r["native_s"] > 0 and all(t > 0 for t in r["baselines_s"].values())
+    assert "goal" in capsys.readouterr().out
+
+
+def test_unknown_command_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(["fly"])
+    assert e.value.code == 2
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def test_console_script_is_on_path():
+    done = subprocess.run(["skoop", "--help"], capture_output=True, text=True, check=True)
+    assert "bench" in done.stdout
+
+
+def test_module_entry_point():
+    done = subprocess.run([sys.executable, "-m", "skoop.cli", "info"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr

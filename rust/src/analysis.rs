@@ -27,6 +27,19 @@ impl<'a> Matrix<'a> {
     }
 }
 
+/// Dense work arrays above this many float64 entries (2 GiB) are refused
+/// rather than risking an allocation that aborts the process.
+const MAX_ENTRIES: usize = 1 << 28;
+
+fn check_size(entries: Option<usize>, what: &str) -> Result<()> {
+    match entries {
+        Some(e) if e <= MAX_ENTRIES => Ok(()),
+        _ => Err(invalid(format!(
+            "{what} is too large for dense analysis (more than {MAX_ENTRIES} entries)"
+        ))),
+    }
+}
+
 fn check_square(a: &Matrix, name: &str) -> Result<()> {
     if a.rows == 0 || a.rows != a.cols {
         return Err(invalid(format!(
@@ -34,6 +47,7 @@ fn check_square(a: &Matrix, name: &str) -> Result<()> {
             a.rows, a.cols
         )));
     }
+    check_size(a.rows.checked_mul(a.rows), name)?;
     ensure_finite(a.data, name)
 }
 
@@ -96,6 +110,7 @@ pub fn controllability(a: &Matrix, b: &Matrix, rtol: Option<f64>) -> Result<Cont
         }
     }
     let m = b.cols;
+    check_size(n.checked_mul(n).and_then(|e| e.checked_mul(m)), "the controllability matrix")?;
     let av = a.view();
     let mut c = Mat::<f64>::zeros(n, n * m);
     c.as_mut().subcols_mut(0, m).copy_from(b.view());
@@ -287,6 +302,16 @@ mod tests {
         for (x, (y, z)) in a.iter().zip(mode.only.iter().zip(&mode.removed)) {
             assert!((x - y - z).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn oversized_problems_are_refused_before_allocating() {
+        let huge = Matrix { data: &[], rows: 1 << 15, cols: 1 << 15 };
+        assert!(matches!(eigvals(&huge), Err(Error::InvalidArgument(_))));
+        let a = vec![0.0; 1 << 20];
+        let b = vec![0.0; 1 << 20];
+        let e = controllability(&m(&a, 1 << 10, 1 << 10), &m(&b, 1 << 10, 1 << 10), None).unwrap_err();
+        assert!(e.to_string().contains("too large"), "{e}");
     }
 
     #[test]

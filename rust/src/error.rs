@@ -49,3 +49,31 @@ pub(crate) fn ensure_finite<T: Into<f64> + Copy>(values: &[T], what: &str) -> Re
         values[i].into()
     )))
 }
+
+/// An empty vector with room for `len` elements, or an error instead of
+/// aborting the process when the memory cannot be reserved.
+pub(crate) fn try_with_capacity<T>(len: usize, what: &str) -> Result<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| {
+        invalid(format!(
+            "{what}: cannot allocate {len} elements of {} bytes",
+            std::mem::size_of::<T>()
+        ))
+    })?;
+    Ok(v)
+}
+
+/// `len` copies of `value`, allocated as in [`try_with_capacity`].
+pub(crate) fn try_vec<T: Clone>(len: usize, value: T, what: &str) -> Result<Vec<T>> {
+    let mut v = try_with_capacity(len, what)?;
+    v.resize(len, value);
+    Ok(v)
+}
+
+/// `a * b * ...` or an error naming `what` on overflow.
+pub(crate) fn checked_product(factors: &[usize], what: &str) -> Result<usize> {
+    factors
+        .iter()
+        .try_fold(1usize, |acc, &f| acc.checked_mul(f))
+        .ok_or_else(|| invalid(format!("{what}: size {factors:?} overflows")))
+}

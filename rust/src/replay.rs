@@ -13,7 +13,7 @@
 //! for the buffer's lifetime, so a priority update for a window that has since
 //! been overwritten is recognised and dropped instead of landing on new data.
 
-use crate::error::{ensure_finite, invalid, Error, Result};
+use crate::error::{checked_product, ensure_finite, invalid, try_vec, try_with_capacity, Error, Result};
 use crate::sumtree::SumTree;
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
@@ -63,12 +63,7 @@ impl ReplayConfig {
         if !(self.eps.is_finite() && self.eps >= 0.0) {
             return Err(invalid(format!("eps must be finite and >= 0, got {}", self.eps)));
         }
-        let cells = slots
-            .checked_mul(self.num_envs)
-            .and_then(|c| c.checked_mul(self.state_dim.max(self.action_dim)));
-        if cells.is_none() {
-            return Err(invalid("SequenceReplay storage size overflows"));
-        }
+        checked_product(&[slots, self.num_envs, self.state_dim.max(self.action_dim), 4], "SequenceReplay storage")?;
         Ok(())
     }
 
@@ -131,18 +126,19 @@ impl SequenceReplay {
         cfg.validate()?;
         let slots = cfg.slots();
         let n = cfg.num_envs;
+        let what = "SequenceReplay storage";
         Ok(Self {
             cfg,
             slots,
             steps_added: 0,
-            states: vec![0.0; slots * n * cfg.state_dim],
-            actions: vec![0.0; slots * n * cfg.action_dim],
-            episode_starts: vec![false; slots * n],
-            steps_in_episode: vec![0; n],
+            states: try_vec(slots * n * cfg.state_dim, 0.0, what)?,
+            actions: try_vec(slots * n * cfg.action_dim, 0.0, what)?,
+            episode_starts: try_vec(slots * n, false, what)?,
+            steps_in_episode: try_vec(n, 0, what)?,
             tree: SumTree::new(slots * n)?,
-            valid: vec![false; slots * n],
+            valid: try_vec(slots * n, false, what)?,
             num_valid: 0,
-            born: vec![0.0; n],
+            born: try_vec(n, 0.0, what)?,
         })
     }
 
@@ -257,8 +253,9 @@ impl SequenceReplay {
         let (leaves, priorities) = self.tree.sample(batch_size, &mut rng)?;
         let (n, d, m, h) = (self.cfg.num_envs, self.cfg.state_dim, self.cfg.action_dim, self.cfg.horizon);
 
-        let mut states = Vec::with_capacity(batch_size * (h + 1) * d);
-        let mut actions = Vec::with_capacity(batch_size * h * m);
+        let what = "sampled batch";
+        let mut states = try_with_capacity(checked_product(&[batch_size, h + 1, d], what)?, what)?;
+        let mut actions = try_with_capacity(checked_product(&[batch_size, h, m], what)?, what)?;
         for &leaf in &leaves {
             let (start, env) = (leaf / n, leaf % n);
             for j in 0..=h {

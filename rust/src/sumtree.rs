@@ -6,7 +6,7 @@
 //! however many updates are applied. Hand-written because no maintained crate
 //! offers batched range updates plus stratified search over f64 priorities.
 
-use crate::error::{invalid, Error, Result};
+use crate::error::{invalid, try_vec, Error, Result};
 use rand::Rng;
 use rand_pcg::Pcg64;
 
@@ -23,15 +23,16 @@ impl SumTree {
         if capacity == 0 {
             return Err(invalid("SumTree capacity must be at least 1, got 0"));
         }
-        let base = capacity
+        let nodes = capacity
             .checked_next_power_of_two()
-            .filter(|b| b.checked_mul(2).is_some())
+            .and_then(|b| b.checked_mul(2))
             .ok_or_else(|| invalid(format!("SumTree capacity {capacity} is too large")))?;
+        let what = format!("SumTree of capacity {capacity}");
         Ok(Self {
             capacity,
-            base,
-            sums: vec![0.0; 2 * base],
-            maxs: vec![0.0; 2 * base],
+            base: nodes / 2,
+            sums: try_vec(nodes, 0.0, &what)?,
+            maxs: try_vec(nodes, 0.0, &what)?,
         })
     }
 
@@ -159,7 +160,10 @@ impl SumTree {
             return Err(invalid("cannot sample: every priority is zero"));
         }
         let segment = total / batch_size as f64;
-        let us = (0..batch_size).map(|j| (j as f64 + rng.random::<f64>()) * segment).collect();
+        let mut us = try_vec(batch_size, 0.0, "sample batch")?;
+        for (j, u) in us.iter_mut().enumerate() {
+            *u = (j as f64 + rng.random::<f64>()) * segment;
+        }
         let leaves = self.descend_many(us);
         let priorities = leaves.iter().map(|&i| self.sums[self.base + i]).collect();
         Ok((leaves, priorities))

@@ -245,6 +245,7 @@ def test_bad_sample_and_update_raise(call, error):
         (dict(capacity=8), "raise capacity"),
         (dict(alpha=-1.0), "alpha"),
         (dict(eps=float("inf")), "eps"),
+        (dict(capacity=2**50, num_envs=1, state_dim=10**4), "allocate|overflows"),
     ],
 )
 def test_bad_construction_raises(kwargs, match):

@@ -102,6 +102,10 @@ def test_bad_input_raises(call, error):
 def test_bad_capacity_and_empty_tree():
     with pytest.raises(ValueError, match="capacity"):
         SumTree(0)
+    with pytest.raises(ValueError, match="allocate|too large"):
+        SumTree(2**62)
+    with pytest.raises(ValueError, match="allocate"):
+        filled(np.ones(3)).sample(2**61, 0)
     with pytest.raises(ValueError, match="capacity"):
         SumTree(-5)
     with pytest.raises(ValueError, match="zero"):

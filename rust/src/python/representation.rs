@@ -5,6 +5,7 @@ use numpy::prelude::*;
 use numpy::{Element, PyArray1, PyArray2, PyArrayDyn};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 /// A representation matrix rho (d x d) of one group element, applied to
 /// batches of vectors x (..., d): out = x @ rho.T. Signed permutations
@@ -134,11 +135,16 @@ impl PyRepresentation {
     ) -> PyResult<Bound<'py, PyArrayDyn<T>>> {
         let xr = x.readonly();
         self.check_last_dim("x", xr.shape())?;
-        // numpy's allocator, not a Vec: numpy asks for huge pages on large
-        // arrays, which halves the cost of first touching a fresh output.
-        // SAFETY: every element is written by `apply` before Python sees it;
-        // on error the array is dropped unread.
-        let out = unsafe { PyArrayDyn::<T>::new(py, xr.shape(), false) };
+        // numpy.empty_like rather than a Vec: numpy asks for huge pages on
+        // large arrays, which halves the cost of first touching a fresh
+        // output, and a failed allocation comes back as MemoryError.
+        let kwargs = PyDict::new(py);
+        kwargs.set_item("order", "C")?;
+        let out = py
+            .import("numpy")?
+            .getattr("empty_like")?
+            .call((x,), Some(&kwargs))?
+            .cast_into::<PyArrayDyn<T>>()?;
         let mut ow = out.readwrite();
         let os = ow.as_slice_mut().map_err(|e| PyValueError::new_err(e.to_string()))?;
         let xs = contiguous(&xr);

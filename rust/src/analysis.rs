@@ -59,10 +59,27 @@ fn evd_failed(e: impl std::fmt::Debug) -> Error {
     Error::Numerical(format!("eigenvalue decomposition did not converge ({e:?})"))
 }
 
+/// A power of two near 1 / max|a_ij|: scaling by it is exact, and keeps the
+/// eigensolver away from under- and overflow for extreme magnitudes.
+fn balancing_scale(a: &Matrix) -> f64 {
+    let m = a.data.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if m > 0.0 {
+        (-m.log2().round()).exp2()
+    } else {
+        1.0
+    }
+}
+
+fn scaled(a: &Matrix, scale: f64) -> Mat<f64> {
+    Mat::from_fn(a.rows, a.cols, |i, j| a.data[i * a.cols + j] * scale)
+}
+
 /// Eigenvalues of A, in the order the solver returns them.
 pub fn eigvals(a: &Matrix) -> Result<Vec<c64>> {
     check_square(a, "A")?;
-    a.view().eigenvalues().map_err(evd_failed)
+    let scale = balancing_scale(a);
+    let ev = scaled(a, scale).eigenvalues().map_err(evd_failed)?;
+    Ok(ev.into_iter().map(|l| l / scale).collect())
 }
 
 /// max |lambda(A)|
@@ -178,8 +195,9 @@ pub struct InvariantMode {
 pub fn invariant_mode(a: &Matrix) -> Result<InvariantMode> {
     check_square(a, "A")?;
     let n = a.rows;
-    let evd = a.view().eigen().map_err(evd_failed)?;
-    let lambdas: Vec<c64> = (0..n).map(|i| evd.S()[i]).collect();
+    let scale = balancing_scale(a);
+    let evd = scaled(a, scale).eigen().map_err(evd_failed)?;
+    let lambdas: Vec<c64> = (0..n).map(|i| evd.S()[i] / scale).collect();
     let v = evd.U();
 
     let distance = |l: &c64| (l.norm() - 1.0).abs();
@@ -301,6 +319,16 @@ mod tests {
         assert!(mags[0] < 1e-10 && mags[1] < 1e-10 && (mags[2] - 0.3).abs() < 1e-10, "{mags:?}");
         for (x, (y, z)) in a.iter().zip(mode.only.iter().zip(&mode.removed)) {
             assert!((x - y - z).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn eigenvalues_at_extreme_scales() {
+        for scale in [1e-300, 1e300, 1.0] {
+            let a = [scale, scale, -scale, scale]; // scale * (1 +- i)
+            let mut ev = eigvals(&m(&a, 2, 2)).unwrap();
+            ev.sort_by(|x, y| x.im.total_cmp(&y.im));
+            assert!((ev[1] - c64::new(scale, scale)).norm() < 1e-12 * scale, "{scale}: {ev:?}");
         }
     }
 

@@ -54,14 +54,15 @@ impl ReplayConfig {
                 slots,
                 self.horizon,
                 self.horizon + 1,
-                (self.horizon + 1) * self.num_envs
+                (self.horizon + 1).saturating_mul(self.num_envs)
             )));
         }
         if !(self.alpha.is_finite() && self.alpha >= 0.0) {
             return Err(invalid(format!("alpha must be finite and >= 0, got {}", self.alpha)));
         }
-        if !(self.eps.is_finite() && self.eps >= 0.0) {
-            return Err(invalid(format!("eps must be finite and >= 0, got {}", self.eps)));
+        if !(self.eps.is_finite() && self.eps > 0.0) {
+            // with eps = 0 a window with zero loss could never be drawn again
+            return Err(invalid(format!("eps must be finite and > 0, got {}", self.eps)));
         }
         checked_product(&[slots, self.num_envs, self.state_dim.max(self.action_dim), 4], "SequenceReplay storage")?;
         Ok(())
@@ -203,6 +204,13 @@ impl SequenceReplay {
         }
         ensure_finite(states, "states")?;
         ensure_finite(actions, "actions")?;
+        // n new windows enter at most at the current maximum
+        if !(self.tree.total() + n as f64 * self.new_window_priority()).is_finite() {
+            return Err(Error::NonFinite("the sum of priorities would overflow float64".into()));
+        }
+        if (self.steps_added + 1).checked_mul(n as u64).is_none_or(|ids| ids > i64::MAX as u64) {
+            return Err(invalid("SequenceReplay has run out of window ids"));
+        }
 
         let slot = (self.steps_added % self.slots as u64) as usize;
         self.states[slot * n * d..(slot + 1) * n * d].copy_from_slice(states);
@@ -220,7 +228,7 @@ impl SequenceReplay {
         // the same episode for the last H+1 states.
         let first_add = self.steps_added == 0;
         let start_slot = (slot + self.slots - h) % self.slots;
-        let priority = self.new_window_priority();
+        let priority = self.new_window_priority(); // the maximum once the dead windows left
         let born_valid = &mut self.valid[start_slot * n..(start_slot + 1) * n];
         for env in 0..n {
             let k = &mut self.steps_in_episode[env];
@@ -374,19 +382,95 @@ impl SequenceReplay {
                 state.priorities[i]
             )));
         }
-        buf.tree.set_range(0, &state.priorities)?;
-        buf.num_valid = state.valid.iter().filter(|v| **v).count();
-        if buf.num_valid as u64 > state.steps_added * n as u64 {
-            return Err(invalid("replay state is inconsistent: more windows than steps added"));
+        if state.steps_added.checked_mul(n as u64).is_none_or(|ids| ids > i64::MAX as u64) {
+            return Err(invalid(format!("replay state has an impossible step count {}", state.steps_added)));
         }
         buf.steps_added = state.steps_added;
+        buf.episode_starts = state.episode_starts;
+        // Which windows exist follows from the episode flags; a state whose
+        // flags disagree would serve windows across episodes or the head.
+        let derived = buf.derive_valid();
+        if let Some(i) = (0..s * n).find(|&i| derived[i] != state.valid[i]) {
+            return Err(invalid(format!(
+                "replay state is inconsistent: window leaf {i} is marked {} but its episode flags say {}",
+                if state.valid[i] { "sampleable" } else { "not sampleable" },
+                if derived[i] { "sampleable" } else { "not sampleable" }
+            )));
+        }
+        for (env, (&stored, bound)) in state.steps_in_episode.iter().zip(buf.derive_steps_in_episode()).enumerate() {
+            let ok = match bound {
+                StepsInEpisode::Exact(k) => stored == k,
+                StepsInEpisode::AtLeast(k) => stored >= k,
+            };
+            if !ok {
+                return Err(invalid(format!(
+                    "replay state is inconsistent: env {env} has {stored} steps in its episode, flags say {bound:?}"
+                )));
+            }
+        }
+        buf.tree.set_range(0, &state.priorities)?;
+        buf.num_valid = derived.iter().filter(|v| **v).count();
+        buf.valid = derived;
         buf.states = state.states;
         buf.actions = state.actions;
-        buf.episode_starts = state.episode_starts;
         buf.steps_in_episode = state.steps_in_episode;
-        buf.valid = state.valid;
         Ok(buf)
     }
+
+    /// Global step of the oldest stored state (0 until the ring is full).
+    fn oldest_step(&self) -> u64 {
+        self.steps_added.saturating_sub(self.slots as u64)
+    }
+
+    fn is_start(&self, step: u64, env: usize) -> bool {
+        step == 0 || self.episode_starts[(step % self.slots as u64) as usize * self.cfg.num_envs + env]
+    }
+
+    /// Window validity from the stored episode flags: the window starting at
+    /// step g is complete and inside one episode iff g + H is stored and no
+    /// episode starts at g+1..=g+H.
+    fn derive_valid(&self) -> Vec<bool> {
+        let (n, h) = (self.cfg.num_envs, self.cfg.horizon as u64);
+        let mut valid = vec![false; self.slots * n];
+        if self.steps_added == 0 {
+            return valid;
+        }
+        let newest = self.steps_added - 1;
+        let mut g = self.oldest_step();
+        while g + h <= newest {
+            let slot = (g % self.slots as u64) as usize;
+            for env in 0..n {
+                valid[slot * n + env] = (1..=h).all(|j| !self.is_start(g + j, env));
+            }
+            g += 1;
+        }
+        valid
+    }
+
+    /// States of each env's current episode stored so far, minus one, as far
+    /// as the stored flags tell (only a lower bound when the start was evicted).
+    fn derive_steps_in_episode(&self) -> Vec<StepsInEpisode> {
+        let n = self.cfg.num_envs;
+        if self.steps_added == 0 {
+            return vec![StepsInEpisode::Exact(0); n];
+        }
+        let newest = self.steps_added - 1;
+        (0..n)
+            .map(|env| match (self.oldest_step()..=newest).rev().find(|&t| self.is_start(t, env)) {
+                Some(start) => StepsInEpisode::Exact(newest - start),
+                None => StepsInEpisode::AtLeast(newest - self.oldest_step()),
+            })
+            .collect()
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum StepsInEpisode {
+    Exact(u64),
+    AtLeast(u64),
+}
+
+impl SequenceReplay {
 }
 
 #[cfg(test)]
@@ -413,6 +497,7 @@ mod tests {
         assert!(SequenceReplay::new(cfg(10, 4, 2)).is_err(), "2 slots per env cannot hold H+1 = 3 states");
         assert!(SequenceReplay::new(cfg(12, 4, 2)).is_ok());
         assert!(SequenceReplay::new(ReplayConfig { alpha: f64::NAN, ..cfg(100, 1, 2) }).is_err());
+        assert!(SequenceReplay::new(ReplayConfig { eps: 0.0, ..cfg(100, 1, 2) }).is_err());
     }
 
     #[test]
@@ -491,13 +576,41 @@ mod tests {
         }
         let ids = buf.sample(8, 0.5, 9).unwrap().ids;
         buf.update_priorities(&ids, &[0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]).unwrap();
-        let restored = SequenceReplay::from_state(buf.state()).unwrap();
+        let mut restored = SequenceReplay::from_state(buf.state()).unwrap();
+        for step in 17..40 {
+            // both go on identically: adds, samples, priority updates
+            for b in [&mut buf, &mut restored] {
+                push(b, step, &[step % 5 == 0, step % 11 == 0, false]);
+            }
+            let (a, b) = (buf.sample(16, 0.7, step).unwrap(), restored.sample(16, 0.7, step).unwrap());
+            assert_eq!((&a.states, &a.ids, &a.weights), (&b.states, &b.ids, &b.weights));
+            let losses: Vec<f64> = (0..16).map(|k| (k + step as usize) as f64 * 0.1).collect();
+            assert_eq!(buf.update_priorities(&a.ids, &losses), restored.update_priorities(&b.ids, &losses));
+        }
         assert_eq!(restored.state(), buf.state());
-        let (a, b) = (buf.sample(16, 0.7, 5).unwrap(), restored.sample(16, 0.7, 5).unwrap());
-        assert_eq!(a.states, b.states);
-        assert_eq!(a.ids, b.ids);
         let mut bad = buf.state();
         bad.priorities.pop();
         assert!(SequenceReplay::from_state(bad).is_err());
+    }
+
+    #[test]
+    fn restore_rejects_validity_that_contradicts_the_episode_flags() {
+        let mut buf = SequenceReplay::new(cfg(30, 3, 2)).unwrap();
+        for step in 0..25 {
+            push(&mut buf, step, &[step % 4 == 0, false, step == 0]);
+        }
+        let mut bad = buf.state();
+        bad.valid.iter_mut().for_each(|v| *v = true);
+        assert!(SequenceReplay::from_state(bad).is_err());
+        let mut bad = buf.state();
+        bad.steps_in_episode[0] += 1;
+        assert!(SequenceReplay::from_state(bad).is_err());
+        let mut bad = buf.state();
+        bad.steps_added = u64::MAX;
+        assert!(SequenceReplay::from_state(bad).is_err());
+        // env 1 started its episode at step 0, now evicted: any count >= the stored span is fine
+        let mut ok = buf.state();
+        ok.steps_in_episode[1] += 100;
+        assert!(SequenceReplay::from_state(ok).is_ok());
     }
 }

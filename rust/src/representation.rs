@@ -6,7 +6,8 @@
 //! +-1, one non-zero per row and column) and applied as a gather with a sign,
 //! split over threads for large batches; any other matrix uses faer's matmul.
 
-use crate::error::{invalid, Error, Result};
+use crate::error::{checked_product, invalid, try_vec, Error, Result};
+use std::borrow::Cow;
 use faer::{Accum, MatMut, MatRef, Par};
 use rayon::prelude::*;
 
@@ -20,11 +21,18 @@ pub struct SignedPerm {
 }
 
 #[derive(Debug, Clone, PartialEq)]
+enum Kind {
+    Signed(SignedPerm),
+    /// row-major d x d
+    Dense(Vec<f64>),
+}
+
+/// rho as a signed permutation (stored as one, its dense matrix formed only
+/// on request) or as a dense matrix.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Representation {
     dim: usize,
-    /// row-major d x d
-    matrix: Vec<f64>,
-    signed: Option<SignedPerm>,
+    kind: Kind,
 }
 
 /// The floating-point types a batch may hold.
@@ -64,8 +72,15 @@ impl Representation {
             )));
         }
         crate::error::ensure_finite(&matrix, "representation matrix")?;
-        let signed = detect_signed_perm(dim, &matrix);
-        Ok(Self { dim, matrix, signed })
+        Ok(Self::from_dense(dim, matrix))
+    }
+
+    fn from_dense(dim: usize, matrix: Vec<f64>) -> Self {
+        let kind = match detect_signed_perm(dim, &matrix) {
+            Some(sp) => Kind::Signed(sp),
+            None => Kind::Dense(matrix),
+        };
+        Self { dim, kind }
     }
 
     /// (rho x)_i = signs[i] * x[perm[i]]; `perm` must be a permutation of
@@ -101,33 +116,41 @@ impl Representation {
     }
 
     fn from_signed(sp: SignedPerm) -> Self {
-        let dim = sp.perm.len();
-        let mut matrix = vec![0.0; dim * dim];
-        for i in 0..dim {
-            matrix[i * dim + sp.perm[i]] = sp.signs[i];
-        }
-        Self { dim, matrix, signed: Some(sp) }
+        Self { dim: sp.perm.len(), kind: Kind::Signed(sp) }
     }
 
     pub fn dim(&self) -> usize {
         self.dim
     }
 
-    pub fn matrix(&self) -> &[f64] {
-        &self.matrix
+    /// The dense row-major matrix (formed on request for a signed
+    /// permutation; an error rather than an abort if it cannot be allocated).
+    pub fn matrix(&self) -> Result<Cow<'_, [f64]>> {
+        match &self.kind {
+            Kind::Dense(m) => Ok(Cow::Borrowed(m)),
+            Kind::Signed(sp) => {
+                let d = self.dim;
+                let mut m = try_vec(checked_product(&[d, d], "representation matrix")?, 0.0, "representation matrix")?;
+                for i in 0..d {
+                    m[i * d + sp.perm[i]] = sp.signs[i];
+                }
+                Ok(Cow::Owned(m))
+            }
+        }
     }
 
     pub fn as_signed_perm(&self) -> Option<&SignedPerm> {
-        self.signed.as_ref()
+        match &self.kind {
+            Kind::Signed(sp) => Some(sp),
+            Kind::Dense(_) => None,
+        }
     }
 
     /// max |rho rho^T - I| <= atol
     pub fn is_orthogonal(&self, atol: f64) -> bool {
-        if self.signed.is_some() {
-            return true;
-        }
+        let Kind::Dense(m) = &self.kind else { return true };
         let d = self.dim;
-        let m = MatRef::from_row_major_slice(&self.matrix, d, d);
+        let m = MatRef::from_row_major_slice(m, d, d);
         let gram = m * m.transpose();
         (0..d).all(|i| (0..d).all(|j| (gram[(i, j)] - if i == j { 1.0 } else { 0.0 }).abs() <= atol))
     }
@@ -140,36 +163,34 @@ impl Representation {
                 self.dim, other.dim
             )));
         }
-        if let (Some(a), Some(b)) = (&self.signed, &other.signed) {
+        if let (Some(a), Some(b)) = (self.as_signed_perm(), other.as_signed_perm()) {
             let perm = a.perm.iter().map(|&j| b.perm[j]).collect();
             let signs = a.perm.iter().zip(&a.signs).map(|(&j, s)| s * b.signs[j]).collect();
             return Ok(Self::from_signed(SignedPerm { perm, signs }));
         }
         let d = self.dim;
-        let a = MatRef::from_row_major_slice(&self.matrix, d, d);
-        let b = MatRef::from_row_major_slice(&other.matrix, d, d);
-        let c = a * b;
+        let (ma, mb) = (self.matrix()?, other.matrix()?);
+        let c = MatRef::from_row_major_slice(&ma, d, d) * MatRef::from_row_major_slice(&mb, d, d);
         let flat = (0..d).flat_map(|i| (0..d).map(move |j| (i, j))).map(|(i, j)| c[(i, j)]).collect();
         Self::from_matrix(d, flat)
     }
 
     /// Block-diagonal [[self, 0], [0, other]].
-    pub fn direct_sum(&self, other: &Self) -> Self {
-        if let (Some(a), Some(b)) = (&self.signed, &other.signed) {
+    pub fn direct_sum(&self, other: &Self) -> Result<Self> {
+        if let (Some(a), Some(b)) = (self.as_signed_perm(), other.as_signed_perm()) {
             let perm = a.perm.iter().copied().chain(b.perm.iter().map(|j| j + self.dim)).collect();
             let signs = a.signs.iter().chain(&b.signs).copied().collect();
-            return Self::from_signed(SignedPerm { perm, signs });
+            return Ok(Self::from_signed(SignedPerm { perm, signs }));
         }
         let d = self.dim + other.dim;
-        let mut matrix = vec![0.0; d * d];
-        for i in 0..self.dim {
-            matrix[i * d..i * d + self.dim].copy_from_slice(&self.matrix[i * self.dim..(i + 1) * self.dim]);
+        let mut matrix = try_vec(checked_product(&[d, d], "direct sum")?, 0.0, "direct sum")?;
+        for (rep, off) in [(self, 0), (other, self.dim)] {
+            let (m, n) = (rep.matrix()?, rep.dim);
+            for i in 0..n {
+                matrix[(off + i) * d + off..(off + i) * d + off + n].copy_from_slice(&m[i * n..(i + 1) * n]);
+            }
         }
-        for i in 0..other.dim {
-            let row = (self.dim + i) * d + self.dim;
-            matrix[row..row + other.dim].copy_from_slice(&other.matrix[i * other.dim..(i + 1) * other.dim]);
-        }
-        Self { dim: d, signed: detect_signed_perm(d, &matrix), matrix }
+        Ok(Self::from_dense(d, matrix))
     }
 
     /// out[r] = rho @ x[r] for every row r of the row-major `x` (rows x d).
@@ -188,9 +209,9 @@ impl Representation {
         if x.is_empty() {
             return Ok(());
         }
-        let finite = match &self.signed {
-            Some(sp) => apply_signed(sp, x, out),
-            None => self.apply_dense(x, out),
+        let finite = match &self.kind {
+            Kind::Signed(sp) => apply_signed(sp, x, out),
+            Kind::Dense(m) => self.apply_dense(m, x, out),
         };
         if finite {
             Ok(())
@@ -201,10 +222,10 @@ impl Representation {
         }
     }
 
-    fn apply_dense<T: Element>(&self, x: &[T], out: &mut [T]) -> bool {
+    fn apply_dense<T: Element>(&self, matrix: &[f64], x: &[T], out: &mut [T]) -> bool {
         let d = self.dim;
         let rows = x.len() / d;
-        let m: Vec<T> = self.matrix.iter().map(|&v| T::from_f64(v)).collect();
+        let m: Vec<T> = matrix.iter().map(|&v| T::from_f64(v)).collect();
         let rho_t = MatRef::from_row_major_slice(&m, d, d).transpose();
         let xs = MatRef::from_row_major_slice(x, rows, d);
         let par = if x.len() >= PARALLEL_MIN_ELEMENTS { Par::rayon(0) } else { Par::Seq };
@@ -299,7 +320,7 @@ mod tests {
         let x: Vec<f64> = (0..12 * 7).map(|v| v as f64 * 0.37 - 3.0).collect();
         let mut out = vec![0.0; x.len()];
         rho.apply(&x, &mut out).unwrap();
-        assert_eq!(out, dense_reference(rho.matrix(), 12, &x));
+        assert_eq!(out, dense_reference(&rho.matrix().unwrap(), 12, &x));
         let twice = rho.compose(&rho).unwrap();
         let id = Representation::signed_perm(&(0..12).collect::<Vec<_>>(), &[1.0; 12]).unwrap();
         assert_eq!(twice, id);
@@ -309,9 +330,9 @@ mod tests {
     #[test]
     fn detection_from_a_matrix() {
         let rho = quadruped_joints();
-        let again = Representation::from_matrix(12, rho.matrix().to_vec()).unwrap();
+        let again = Representation::from_matrix(12, rho.matrix().unwrap().to_vec()).unwrap();
         assert_eq!(again.as_signed_perm(), rho.as_signed_perm());
-        let mut m = rho.matrix().to_vec();
+        let mut m = rho.matrix().unwrap().to_vec();
         m[1] = 0.5; // row 0 gains a second entry
         assert!(Representation::from_matrix(12, m).unwrap().as_signed_perm().is_none());
     }
@@ -349,6 +370,16 @@ mod tests {
     }
 
     #[test]
+    fn a_huge_signed_permutation_needs_no_dense_matrix() {
+        let d = 1 << 20;
+        let perm: Vec<i64> = (0..d as i64).rev().collect();
+        let rho = Representation::signed_perm(&perm, &vec![1.0; d]).unwrap();
+        let twice = rho.compose(&rho).unwrap().direct_sum(&rho).unwrap();
+        assert_eq!(twice.dim(), 2 * d);
+        assert!(matches!(twice.matrix(), Err(Error::InvalidArgument(_))), "2^50 entries cannot be allocated");
+    }
+
+    #[test]
     fn bad_inputs() {
         assert!(Representation::signed_perm(&[0, 0], &[1.0, 1.0]).is_err());
         assert!(Representation::signed_perm(&[0, 2], &[1.0, 1.0]).is_err());
@@ -367,13 +398,15 @@ mod tests {
         let a = quadruped_joints();
         let b = Representation::from_matrix(2, vec![0.0, 1.0, 1.0, 0.0]).unwrap();
         let c = Representation::from_matrix(2, vec![0.6, 0.8, -0.8, 0.6]).unwrap();
-        let ab = a.direct_sum(&b);
+        let ab = a.direct_sum(&b).unwrap();
         assert!(ab.as_signed_perm().is_some());
         assert_eq!(ab.dim(), 14);
-        let ac = a.direct_sum(&c);
+        let ac = a.direct_sum(&c).unwrap();
         assert!(ac.as_signed_perm().is_none());
-        assert_eq!(ac.matrix()[12 * 14 + 12], 0.6);
-        assert_eq!(ac.matrix()[13 * 14 + 12], -0.8);
-        assert_eq!(ac.matrix()[12], 0.0);
+        let m = ac.matrix().unwrap();
+        assert_eq!(m[12 * 14 + 12], 0.6);
+        assert_eq!(m[13 * 14 + 12], -0.8);
+        assert_eq!(m[12], 0.0);
+        assert_eq!(m[14 + 1], 1.0 * a.matrix().unwrap()[12 + 1]);
     }
 }

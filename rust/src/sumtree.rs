@@ -78,8 +78,19 @@ impl SumTree {
         }
         check_priorities(priorities)?;
         let leaves = self.checked_indices(indices)?;
+        let old: Vec<f64> = leaves.iter().map(|&l| self.sums[self.base + l]).collect();
+        self.write_leaves(&leaves, priorities.iter().copied());
+        if !self.total().is_finite() {
+            // undo in reverse, so repeated indices get their first old value back
+            self.write_leaves(&leaves.iter().rev().copied().collect::<Vec<_>>(), old.iter().rev().copied());
+            return Err(overflow());
+        }
+        Ok(())
+    }
+
+    fn write_leaves(&mut self, leaves: &[usize], priorities: impl Iterator<Item = f64>) {
         let mut nodes: Vec<usize> = Vec::with_capacity(leaves.len());
-        for (&leaf, &p) in leaves.iter().zip(priorities) {
+        for (&leaf, p) in leaves.iter().zip(priorities) {
             let node = self.base + leaf;
             self.sums[node] = p;
             self.maxs[node] = p;
@@ -93,7 +104,6 @@ impl SumTree {
                 self.pull(node);
             }
         }
-        Ok(())
     }
 
     /// Writes `priorities` to the contiguous leaves `start..start + len` and
@@ -114,7 +124,17 @@ impl SumTree {
         if priorities.is_empty() {
             return Ok(());
         }
-        let (mut lo, mut hi) = (self.base + start, self.base + end);
+        let old = self.sums[self.base + start..self.base + end].to_vec();
+        self.write_range(start, priorities);
+        if !self.total().is_finite() {
+            self.write_range(start, &old);
+            return Err(overflow());
+        }
+        Ok(())
+    }
+
+    fn write_range(&mut self, start: usize, priorities: &[f64]) {
+        let (mut lo, mut hi) = (self.base + start, self.base + start + priorities.len());
         self.sums[lo..hi].copy_from_slice(priorities);
         self.maxs[lo..hi].copy_from_slice(priorities);
         while lo > 1 {
@@ -124,7 +144,6 @@ impl SumTree {
                 self.pull(node);
             }
         }
-        Ok(())
     }
 
     /// The leaf i with cumsum[i-1] <= u < cumsum[i], for 0 <= u < total.
@@ -243,6 +262,10 @@ impl SumTree {
     }
 }
 
+fn overflow() -> Error {
+    Error::NonFinite("the sum of priorities would overflow float64; nothing was written".into())
+}
+
 fn check_priorities(priorities: &[f64]) -> Result<()> {
     crate::error::ensure_finite(priorities, "priorities")?;
     if let Some(p) = priorities.iter().find(|p| **p < 0.0) {
@@ -315,7 +338,38 @@ mod tests {
         assert_eq!(t.descend(t.total()), 5);
     }
 
+    #[test]
+    fn an_overflowing_total_is_refused_and_rolled_back() {
+        let mut t = SumTree::new(5).unwrap();
+        t.update(&[4], &[9.0]).unwrap();
+        assert!(matches!(t.update(&[0, 1, 0], &[1.0, 1.7e308, 1.7e308]), Err(Error::NonFinite(_))));
+        assert_eq!(t.leaves(), &[0.0, 0.0, 0.0, 0.0, 9.0]);
+        assert_eq!((t.total(), t.max()), (9.0, 9.0));
+        assert!(t.set_range(0, &[1.7e308, 1.7e308]).is_err());
+        assert_eq!(t.leaves(), &[0.0, 0.0, 0.0, 0.0, 9.0]);
+    }
+
     proptest! {
+        #[test]
+        fn batched_updates_with_repeats_match_sequential_ones(
+            capacity in 1usize..200,
+            batches in prop::collection::vec(prop::collection::vec((0usize..200, 0u32..100), 1..40), 1..10),
+        ) {
+            let mut batched = SumTree::new(capacity).unwrap();
+            let mut reference = vec![0.0f64; capacity];
+            for batch in batches {
+                let idx: Vec<i64> = batch.iter().map(|(i, _)| (i % capacity) as i64).collect();
+                let p: Vec<f64> = batch.iter().map(|(_, v)| *v as f64).collect();
+                batched.update(&idx, &p).unwrap();
+                for (&i, &v) in idx.iter().zip(&p) {
+                    reference[i as usize] = v; // last repeat wins
+                }
+                prop_assert_eq!(batched.leaves(), &reference[..]);
+                prop_assert_eq!(batched.total(), reference.iter().sum::<f64>());
+                prop_assert_eq!(batched.max(), reference.iter().cloned().fold(0.0, f64::max));
+            }
+        }
+
         // Integer-valued priorities keep every partial sum exact, so the
         // invariants can be checked with equality.
         #[test]

@@ -144,3 +144,10 @@ def test_bad_input_raises(call, error):
 def test_overflow_message_names_the_power():
     with pytest.raises(NumericalError, match=r"A\^\d+ B overflowed"):
         _native.controllability(1e4 * np.eye(150), np.ones((150, 1)))
+
+
+@pytest.mark.parametrize("scale", [1e-300, 1e-150, 1e150, 1e300])
+def test_eigvals_at_extreme_scales_match_numpy(scale):
+    a, _ = random_model(20, 1, seed=3)
+    ours = _native.eigvals(a * scale)
+    np.testing.assert_allclose(sort_complex(ours / scale), sort_complex(np.linalg.eigvals(a)), atol=1e-9)

@@ -105,6 +105,16 @@ def test_compose_and_direct_sum_match_matrix_algebra():
     assert a.direct_sum(b).is_signed_permutation and not a.direct_sum(r).is_signed_permutation
 
 
+def test_pickle_and_deepcopy_round_trip():
+    import copy
+    import pickle
+
+    for rep in [Representation.signed_perm(QUAD_PERM, QUAD_SIGNS), Representation(rotation(0.4))]:
+        for clone in [pickle.loads(pickle.dumps(rep)), copy.deepcopy(rep)]:
+            np.testing.assert_array_equal(clone.matrix(), rep.matrix())
+            assert clone.is_signed_permutation == rep.is_signed_permutation
+
+
 def test_is_orthogonal():
     assert Representation.signed_perm(QUAD_PERM, QUAD_SIGNS).is_orthogonal()
     assert Representation(rotation(1.1)).is_orthogonal()
@@ -189,3 +199,48 @@ def test_bad_apply_raises():
         rep.apply([0.0] * 12)
     with pytest.raises(ValueError, match="dimension"):
         rep.compose(Representation(np.eye(3)))
+
+
+def test_a_huge_signed_permutation_never_forms_its_matrix():
+    d = 2**21
+    rep = Representation.signed_perm(np.arange(d)[::-1].copy(), np.ones(d))
+    x = np.arange(2.0 * d).reshape(2, d)
+    np.testing.assert_array_equal(rep.apply(x), x[:, ::-1])
+    assert rep.compose(rep).direct_sum(rep).dim == 2 * d
+    import pickle
+
+    assert pickle.loads(pickle.dumps(rep)).is_signed_permutation
+    with pytest.raises(ValueError, match="allocate"):
+        rep.direct_sum(rep).matrix()
+
+
+def test_concurrent_use_of_one_array_raises_instead_of_panicking():
+    """apply_into releases the GIL while it writes `out`; another thread reading
+    `out` at that moment must get a ValueError, never a Rust panic."""
+    import threading
+
+    rep = Representation.signed_perm(QUAD_PERM, QUAD_SIGNS)
+    x = np.ones((400_000, 12), np.float32)
+    out = np.empty_like(x)
+    errors, stop = [], threading.Event()
+
+    def writer():
+        while not stop.is_set():
+            rep.apply_into(x, out)
+
+    t = threading.Thread(target=writer)
+    t.start()
+    try:
+        for _ in range(200):
+            try:
+                rep.apply(out)
+            except ValueError as e:
+                errors.append(e)
+            except BaseException as e:  # a PanicException derives from BaseException
+                stop.set()
+                raise AssertionError(f"{type(e).__name__}: {e}") from e
+    finally:
+        stop.set()
+        t.join()
+    assert errors, "the threads never collided, so the race was not exercised"
+    assert all("cannot be read" in str(e) for e in errors)

@@ -155,9 +155,31 @@ def test_state_dict_and_pickle_round_trip():
             np.testing.assert_array_equal(x[key], y[key])
 
 
+def test_a_restored_buffer_continues_exactly_like_the_original():
+    buf = SequenceReplay(capacity=60, num_envs=4, state_dim=3, action_dim=1, horizon=2)
+    envs = LabelledEnvs(4, seed=5)
+    fill(buf, envs, 13)
+    restored = pickle.loads(pickle.dumps(buf))
+    for step in range(30):  # past a full turn of the 15-step ring
+        s, a, st = envs.step()
+        buf.add(s, a, st)
+        restored.add(s, a, st)
+        x, y = buf.sample(8, 0.6, step), restored.sample(8, 0.6, step)
+        for key in x:
+            np.testing.assert_array_equal(x[key], y[key])
+        losses = np.random.default_rng(step).random(8)
+        assert buf.update_priorities(x["ids"], losses) == restored.update_priorities(y["ids"], losses)
+    for key, value in buf.state_dict().items():
+        np.testing.assert_array_equal(value, restored.state_dict()[key])
+
+
 @pytest.mark.parametrize(
     "corrupt, error",
     [
+        (lambda d: d.update(valid=np.ones_like(d["valid"])), ValueError),
+        (lambda d: d.update(steps_in_episode=d["steps_in_episode"] + 1), ValueError),
+        (lambda d: d.update(states=d["states"].reshape(-1)), ValueError),
+        (lambda d: d.update(steps_added=2**63), ValueError),
         (lambda d: d.pop("priorities"), KeyError),
         (lambda d: d.update(states=d["states"][:-1]), ValueError),
         (lambda d: d.update(states=d["states"].astype(np.float64)), TypeError),
@@ -245,6 +267,7 @@ def test_bad_sample_and_update_raise(call, error):
         (dict(capacity=8), "raise capacity"),
         (dict(alpha=-1.0), "alpha"),
         (dict(eps=float("inf")), "eps"),
+        (dict(eps=0.0), "eps"),
         (dict(capacity=2**50, num_envs=1, state_dim=10**4), "allocate|overflows"),
     ],
 )

@@ -118,3 +118,11 @@ def test_error_messages_name_the_argument():
         tree.update(np.zeros(1, np.float32), np.ones(1))
     with pytest.raises(ValueError, match="non-negative"):
         tree.update(np.array([1]), np.array([-2.0]))
+
+
+def test_an_overflowing_total_is_refused_and_nothing_changes():
+    tree = filled([0.0, 0.0, 0.0, 0.0, 9.0])
+    with pytest.raises(ValueError, match="overflow"):
+        tree.update(np.arange(2), np.array([1.7e308, 1.7e308]))
+    np.testing.assert_array_equal(tree.leaves(), [0, 0, 0, 0, 9.0])
+    assert tree.total() == 9.0 and tree.max() == 9.0

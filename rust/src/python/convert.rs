@@ -14,9 +14,15 @@ pub fn typed<'py, T: Element>(
     dtype: &str,
 ) -> PyResult<PyReadonlyArrayDyn<'py, T>> {
     if let Ok(a) = obj.cast::<PyArrayDyn<T>>() {
-        return Ok(a.readonly());
+        return read(a, name);
     }
     Err(wrong_type(obj, name, dtype))
+}
+
+/// A read borrow, refused (not a panic) while another thread writes the array.
+pub fn read<'py, T: Element>(a: &Bound<'py, PyArrayDyn<T>>, name: &str) -> PyResult<PyReadonlyArrayDyn<'py, T>> {
+    a.try_readonly()
+        .map_err(|e| PyValueError::new_err(format!("{name} cannot be read: {e} (is another thread writing it?)")))
 }
 
 fn wrong_type(obj: &Bound<'_, PyAny>, name: &str, dtype: &str) -> PyErr {
@@ -36,11 +42,11 @@ fn wrong_type(obj: &Bound<'_, PyAny>, name: &str, dtype: &str) -> PyErr {
 /// dtypes are refused rather than silently converted.
 pub fn floats_f64(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<f64>, Vec<usize>)> {
     if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
-        let a = a.readonly();
+        let a = read(a, name)?;
         return Ok((contiguous(&a).into_owned(), a.shape().to_vec()));
     }
     if let Ok(a) = obj.cast::<PyArrayDyn<f32>>() {
-        let a = a.readonly();
+        let a = read(a, name)?;
         return Ok((contiguous(&a).iter().map(|&v| v as f64).collect(), a.shape().to_vec()));
     }
     Err(wrong_type(obj, name, "float64 (or float32)"))

@@ -189,15 +189,17 @@ impl PySequenceReplay {
             alpha: item(state, "alpha")?.extract()?,
             eps: item(state, "eps")?.extract()?,
         };
+        config.validate()?;
+        let (s, n) = (config.slots(), config.num_envs);
         let st = ReplayState {
             config,
             steps_added: item(state, "steps_added")?.extract()?,
-            states: flat::<f32>(state, "states", "float32")?,
-            actions: flat::<f32>(state, "actions", "float32")?,
-            episode_starts: flat::<bool>(state, "episode_starts", "bool")?,
-            steps_in_episode: flat::<u64>(state, "steps_in_episode", "uint64")?,
-            priorities: flat::<f64>(state, "priorities", "float64")?,
-            valid: flat::<bool>(state, "valid", "bool")?,
+            states: flat::<f32>(state, "states", "float32", &[s, n, config.state_dim])?,
+            actions: flat::<f32>(state, "actions", "float32", &[s, n, config.action_dim])?,
+            episode_starts: flat::<bool>(state, "episode_starts", "bool", &[s, n])?,
+            steps_in_episode: flat::<u64>(state, "steps_in_episode", "uint64", &[n])?,
+            priorities: flat::<f64>(state, "priorities", "float64", &[s * n])?,
+            valid: flat::<bool>(state, "valid", "bool", &[s * n])?,
         };
         Ok(Self { buf: SequenceReplay::from_state(st)? })
     }
@@ -224,9 +226,12 @@ fn item<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
         .ok_or_else(|| PyKeyError::new_err(format!("replay state is missing the key '{key}'")))
 }
 
-fn flat<T: Element + Clone>(d: &Bound<'_, PyDict>, key: &str, dtype: &str) -> PyResult<Vec<T>> {
+fn flat<T: Element + Clone>(d: &Bound<'_, PyDict>, key: &str, dtype: &str, shape: &[usize]) -> PyResult<Vec<T>> {
     let obj = item(d, key)?;
-    let a = typed::<T>(&obj, &format!("replay state '{key}'"), dtype)?;
+    let name = format!("replay state '{key}'");
+    let a = typed::<T>(&obj, &name, dtype)?;
+    let expected: Vec<Option<usize>> = shape.iter().map(|&v| Some(v)).collect();
+    check_shape(&name, a.shape(), &expected)?;
     Ok(contiguous(&a).into_owned())
 }
 

@@ -1,11 +1,11 @@
-use super::convert::{check_shape, contiguous, floats_f64, typed};
+use super::convert::{check_shape, contiguous, floats_f64, read, typed};
 use crate::representation::{Element as RepElement, Representation};
 use numpy::ndarray::Array2;
 use numpy::prelude::*;
 use numpy::{Element, PyArray1, PyArray2, PyArrayDyn};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 
 /// A representation matrix rho (d x d) of one group element, applied to
 /// batches of vectors x (..., d): out = x @ rho.T. Signed permutations
@@ -65,7 +65,7 @@ impl PyRepresentation {
     /// The dense matrix, float64[d, d].
     fn matrix<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let d = self.rep.dim();
-        let m = Array2::from_shape_vec((d, d), self.rep.matrix().to_vec())
+        let m = Array2::from_shape_vec((d, d), self.rep.matrix()?.into_owned())
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(m.into_pyarray(py))
     }
@@ -81,8 +81,8 @@ impl PyRepresentation {
     }
 
     /// Block-diagonal sum [[self, 0], [0, other]].
-    fn direct_sum(&self, other: &PyRepresentation) -> Self {
-        Self { rep: self.rep.direct_sum(&other.rep) }
+    fn direct_sum(&self, other: &PyRepresentation) -> PyResult<Self> {
+        Ok(Self { rep: self.rep.direct_sum(&other.rep)? })
     }
 
     /// rho applied to every vector of x (..., d), float32 or float64; returns a
@@ -111,6 +111,17 @@ impl PyRepresentation {
         ))
     }
 
+    /// Pickling (and so deepcopy and torch.save): a signed permutation is
+    /// rebuilt from (perm, signs), anything else from its matrix.
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let py = slf.py();
+        let this = slf.borrow();
+        match (this.perm(py), this.signs(py)) {
+            (Some(perm), Some(signs)) => Ok((slf.get_type().getattr("signed_perm")?, PyTuple::new(py, [perm.into_any(), signs.into_any()])?)),
+            _ => Ok((slf.get_type().into_any(), PyTuple::new(py, [this.matrix(py)?.into_any()])?)),
+        }
+    }
+
     fn __repr__(&self) -> String {
         let kind = if self.rep.as_signed_perm().is_some() { "signed permutation" } else { "dense" };
         format!("Representation(dim={}, {kind})", self.rep.dim())
@@ -133,7 +144,7 @@ impl PyRepresentation {
         py: Python<'py>,
         x: &Bound<'py, PyArrayDyn<T>>,
     ) -> PyResult<Bound<'py, PyArrayDyn<T>>> {
-        let xr = x.readonly();
+        let xr = read(x, "x")?;
         self.check_last_dim("x", xr.shape())?;
         // numpy.empty_like rather than a Vec: numpy asks for huge pages on
         // large arrays, which halves the cost of first touching a fresh
@@ -145,7 +156,9 @@ impl PyRepresentation {
             .getattr("empty_like")?
             .call((x,), Some(&kwargs))?
             .cast_into::<PyArrayDyn<T>>()?;
-        let mut ow = out.readwrite();
+        let mut ow = out
+            .try_readwrite()
+            .map_err(|e| PyValueError::new_err(format!("fresh output cannot be written: {e}")))?;
         let os = ow.as_slice_mut().map_err(|e| PyValueError::new_err(e.to_string()))?;
         let xs = contiguous(&xr);
         let rep = &self.rep;
@@ -163,7 +176,7 @@ impl PyRepresentation {
         if x.is(out) {
             return Err(PyValueError::new_err("out must not be the same array as x"));
         }
-        let xr = x.readonly();
+        let xr = read(x, "x")?;
         self.check_last_dim("x", xr.shape())?;
         if out.shape() != xr.shape() {
             return Err(PyValueError::new_err(format!(

@@ -23,8 +23,14 @@ def test_bench_native_quick_writes_every_case(tmp_path, capsys):
     for word in ["sum-tree", "SequenceReplay", "mirror", "eigvals", "controllability"]:
         assert any(word in c for c in cases), word
     for r in report["results"]:
-        assert r["native_s"] > 0 and all(t > 0 for t in r["baselines_s"].values())
+        assert r["time_s"] > 0 and all(t > 0 for t in r["baselines_s"].values())
     assert "goal" in capsys.readouterr().out
+
+
+def test_bench_nn_quick(capsys):
+    assert cli.main(["bench", "nn", "--quick"]) == 0
+    out = capsys.readouterr().out
+    assert "EMLP" in out and "plain MLP" in out
 
 
 def test_unknown_command_is_a_usage_error(capsys):

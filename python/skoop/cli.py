@@ -27,14 +27,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.threads:
         # read by the native thread pool on first use, so set before any call
         os.environ["RAYON_NUM_THREADS"] = str(args.threads)
-    from skoop.bench import native
+    from skoop.bench import common
 
-    sizes = native.Sizes.quick() if args.quick else native.Sizes()
-    results = native.run(sizes, seed=args.seed, progress=lambda m: print(m, file=sys.stderr, flush=True))
-    print(native.format_table(results))
+    if args.suite == "native":
+        from skoop.bench import native as suite
+    else:
+        from skoop.bench import nn as suite
+    sizes = suite.Sizes.quick() if args.quick else suite.Sizes()
+    progress = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+    results = suite.run(sizes, seed=args.seed, threads=args.threads, progress=progress)
+    print(common.format_table(results))
     if args.json:
         with open(args.json, "w") as f:
-            f.write(native.to_json(results, sizes))
+            f.write(common.to_json(results, sizes))
         print(f"wrote {args.json}")
     return 0
 
@@ -47,9 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_info)
 
     p = sub.add_parser("bench", help="benchmarks against baselines measured in the same run")
-    p.add_argument("suite", choices=["native"], help="what to benchmark")
+    p.add_argument("suite", choices=["native", "nn"], help="native: the Rust core vs numpy; nn: equivariant vs plain MLPs")
     p.add_argument("--quick", action="store_true", help="small sizes (seconds instead of a minute)")
-    p.add_argument("--threads", type=int, default=0, help="native threads (default: all cores)")
+    p.add_argument("--threads", type=int, default=0, help="threads (native: default all cores; nn: torch threads, default 1)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)

@@ -3,7 +3,7 @@
 import numpy as np
 
 from skoop._native import Representation
-from skoop.bench import native
+from skoop.bench import common, native
 
 
 def test_quadruped_frame_reflection_is_an_involution_that_swaps_legs():
@@ -32,5 +32,5 @@ def test_run_reports_each_case():
     )
     results = native.run(sizes, progress=lambda _: None)
     assert len(results) == 5
-    table = native.format_table(results)
+    table = common.format_table(results)
     assert "numpy" in table and "goal" in table

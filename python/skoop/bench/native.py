@@ -7,15 +7,13 @@ measured ratio. Run with ``skoop bench native`` (``--quick`` for small sizes).
 
 from __future__ import annotations
 
-import json
-import statistics
-import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from skoop import _native
+from skoop.bench.common import Result, median_time
 
 
 @dataclass(frozen=True)
@@ -43,26 +41,6 @@ class Sizes:
             latent_dim=48,
             repeats=3,
         )
-
-
-@dataclass
-class Result:
-    case: str
-    native_s: float
-    baselines_s: dict[str, float]
-    goal: str
-    metrics: dict[str, float] = field(default_factory=dict)
-    met: bool | None = None
-
-
-def median_time(fn: Callable[[], object], repeats: int) -> float:
-    fn()  # warm-up: first-touch page faults, lazy thread pools
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def bench_sumtree(s: Sizes, rng: np.random.Generator) -> Result:
@@ -95,7 +73,7 @@ def bench_sumtree(s: Sizes, rng: np.random.Generator) -> Result:
     ratio = t_np / t_nat
     return Result(
         case=f"sum-tree sample+update, batch {k}, capacity {s.tree_capacity:.0e} (per item)",
-        native_s=t_nat,
+        time_s=t_nat,
         baselines_s={"numpy prefix-sum sampler": t_np},
         goal="<= 0.5 us per item and >= 10x numpy",
         metrics={"speedup_vs_numpy": ratio, "us_per_item": t_nat * 1e6},
@@ -153,7 +131,7 @@ def bench_replay_insert(s: Sizes, rng: np.random.Generator) -> Result:
     t_loop = median_time(python_loop, 1)
     return Result(
         case=f"SequenceReplay insert of {n} envs x {steps} steps, d={d}, m={m}, capacity {s.replay_capacity:.0e}",
-        native_s=t_nat,
+        time_s=t_nat,
         baselines_s={"numpy ring copy (floor)": t_copy, "per-transition Python loop (reference style)": t_loop},
         goal="<= 50 ms per iteration",
         metrics={"ms": t_nat * 1e3, "speedup_vs_python_loop": t_loop / t_nat, "overhead_vs_copy": t_nat / t_copy},
@@ -204,7 +182,7 @@ def bench_mirror(s: Sizes, rng: np.random.Generator) -> Result:
     gbps = lambda t: x.nbytes / t / 1e9  # noqa: E731 - bytes of x mirrored per second
     return Result(
         case=f"mirror ({rows}, {s.mirror_dim}) float32 by a signed permutation",
-        native_s=t_into,
+        time_s=t_into,
         baselines_s={
             "numpy x[:, perm] * signs": t_fancy,
             "numpy copy into out": t_copy,
@@ -257,7 +235,7 @@ def bench_analysis(s: Sizes, rng: np.random.Generator) -> list[Result]:
         results.append(
             Result(
                 case=case,
-                native_s=t_nat,
+                time_s=t_nat,
                 baselines_s={baseline_name: t_np},
                 goal="report (no target)",
                 metrics={"speedup_vs_numpy": t_np / t_nat},
@@ -266,7 +244,8 @@ def bench_analysis(s: Sizes, rng: np.random.Generator) -> list[Result]:
     return results
 
 
-def run(sizes: Sizes, seed: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
+def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
+    """Every case; `threads` is applied by the CLI (RAYON_NUM_THREADS) before the pool starts."""
     rng = np.random.default_rng(seed)
     results = []
     for name, fn in [
@@ -279,21 +258,3 @@ def run(sizes: Sizes, seed: int = 0, progress: Callable[[str], None] = print) ->
         r = fn(sizes, rng)
         results.extend(r if isinstance(r, list) else [r])
     return results
-
-
-def format_table(results: list[Result]) -> str:
-    def fmt(t: float) -> str:
-        return f"{t * 1e6:.3f} us" if t < 1e-3 else f"{t * 1e3:.2f} ms" if t < 1 else f"{t:.2f} s"
-
-    lines = []
-    for r in results:
-        status = "" if r.met is None else ("  [goal met]" if r.met else "  [goal MISSED]")
-        lines.append(f"{r.case}\n  native: {fmt(r.native_s)}   goal: {r.goal}{status}")
-        for name, t in r.baselines_s.items():
-            lines.append(f"  {name}: {fmt(t)}")
-        lines.append("  " + ", ".join(f"{k} = {v:.3g}" for k, v in r.metrics.items()))
-    return "\n".join(lines)
-
-
-def to_json(results: list[Result], sizes: Sizes) -> str:
-    return json.dumps({"sizes": asdict(sizes), "results": [asdict(r) for r in results]}, indent=2)

@@ -199,17 +199,22 @@ class Rep:
         q[np.abs(q) < 1e-14] = 0.0
         return IsotypicDecomposition(basis=q, dims=tuple(dims))
 
+    @classmethod
+    def isotypic_layout(cls, group: ReflectionGroup, dims: Sequence[int], name: str = "isotypic") -> Rep:
+        """dims[s] coordinates of each irrep s in turn (trivial first): every
+        generator acts as a diagonal of +-1."""
+        if len(dims) != group.order or any(d < 0 for d in dims) or sum(dims) == 0:
+            raise SymmetryError(f"{name!r}: need {group.order} non-negative irrep dimensions, not all 0; got {list(dims)}")
+        mats = {}
+        for i, gen in enumerate(group.generators):
+            diag = np.concatenate([np.full(d, float(group.character(s, 1 << i))) for s, d in zip(group.irreps, dims)])
+            mats[gen] = np.diag(diag)
+        return cls(group, mats, name)
+
     def in_isotypic_basis(self, name: str = "") -> Rep:
         """The same representation in its isotypic basis: every generator
         acts as a diagonal of +-1, trivial coordinates first."""
-        iso = self.isotypic
-        mats = {}
-        for i, gen in enumerate(self.group.generators):
-            diag = np.concatenate(
-                [np.full(d, float(self.group.character(s, 1 << i))) for s, d in zip(self.group.irreps, iso.dims)]
-            )
-            mats[gen] = np.diag(diag)
-        return Rep(self.group, mats, name or f"{self.name} (isotypic)")
+        return Rep.isotypic_layout(self.group, self.isotypic.dims, name or f"{self.name} (isotypic)")
 
     # --- checks
 

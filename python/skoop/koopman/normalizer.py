@@ -1,0 +1,70 @@
+"""Running mean/std of the Koopman state, optionally symmetrised.
+
+Hand-written rather than rsl-rl-lib's EmpiricalNormalization because the
+equivariant model needs statistics that respect the symmetry: normalising
+with a mean that is not invariant, or stds that differ between mirrored
+coordinates, would break equivariance before the encoder sees the data. With
+a representation given, the mean is averaged over the group (rho(g) mu) and
+the variance over each orbit of coordinates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from skoop.symmetry import Rep, SymmetryError
+
+
+class RunningNormalizer(nn.Module):
+    def __init__(self, dim: int, symmetry: Rep | None = None, eps: float = 1e-8):
+        super().__init__()
+        if symmetry is not None:
+            if symmetry.dim != dim:
+                raise SymmetryError(f"normaliser of dimension {dim} given a representation of dimension {symmetry.dim}")
+            if not symmetry.is_signed_permutation:
+                raise SymmetryError("a symmetric normaliser needs a signed-permutation representation")
+        self.symmetry = symmetry
+        self.eps = eps
+        self.register_buffer("count", torch.zeros((), dtype=torch.float64))
+        self.register_buffer("mean", torch.zeros(dim, dtype=torch.float64))
+        self.register_buffer("m2", torch.zeros(dim, dtype=torch.float64))  # sum of squared deviations
+
+    @torch.no_grad()
+    def update(self, x: np.ndarray | torch.Tensor) -> None:
+        """Merge a batch (N, dim) into the statistics (Chan et al.'s parallel Welford)."""
+        x = torch.as_tensor(np.asarray(x) if not isinstance(x, torch.Tensor) else x, dtype=torch.float64)
+        x = x.reshape(-1, self.mean.shape[0]).to(self.mean.device)
+        n = x.shape[0]
+        if n == 0:
+            return
+        if not torch.isfinite(x).all():
+            raise ValueError("normaliser update received NaN or infinite states")
+        batch_mean = x.mean(0)
+        batch_m2 = ((x - batch_mean) ** 2).sum(0)
+        total = self.count + n
+        delta = batch_mean - self.mean
+        self.mean += delta * (n / total)
+        self.m2 += batch_m2 + delta**2 * (self.count * n / total)
+        self.count.copy_(total)
+
+    def statistics(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, std) as used, symmetrised when a representation is set."""
+        if self.count < 2:
+            return torch.zeros_like(self.mean), torch.ones_like(self.mean)
+        mean, var = self.mean, self.m2 / (self.count - 1)
+        if self.symmetry is not None:
+            g = self.symmetry.group
+            mats = [torch.as_tensor(self.symmetry.matrix(e), dtype=mean.dtype, device=mean.device) for e in g.elements]
+            mean = sum(m @ mean for m in mats) / g.order
+            var = sum(m.abs() @ var for m in mats) / g.order  # |rho| permutes variances
+        return mean, torch.sqrt(var + self.eps)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        mean, std = self.statistics()
+        return (x - mean.to(x.dtype)) / std.to(x.dtype)
+
+    def denormalize(self, x: torch.Tensor) -> torch.Tensor:
+        mean, std = self.statistics()
+        return x * std.to(x.dtype) + mean.to(x.dtype)

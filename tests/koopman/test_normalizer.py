@@ -1,0 +1,46 @@
+import numpy as np
+import pytest
+import torch
+
+from skoop.koopman import RunningNormalizer
+from skoop.symmetry import C2, Rep, SymmetryError
+
+REP = Rep.signed_perm(C2, {"sagittal": ([1, 0, 2, 3], [1, 1, -1, 1])})
+
+
+def test_running_statistics_match_numpy_over_all_batches():
+    rng = np.random.default_rng(0)
+    norm = RunningNormalizer(4)
+    data = [rng.normal(3.0, 2.0, (n, 4)) for n in (1, 7, 100, 3)]
+    for d in data:
+        norm.update(d)
+    allx = np.concatenate(data)
+    mean, std = norm.statistics()
+    np.testing.assert_allclose(mean.numpy(), allx.mean(0), rtol=1e-12)
+    np.testing.assert_allclose(std.numpy(), np.sqrt(allx.var(0, ddof=1) + 1e-8), rtol=1e-12)
+    np.testing.assert_allclose(norm(torch.as_tensor(allx)).numpy(), (allx - allx.mean(0)) / std.numpy(), rtol=1e-10)
+    np.testing.assert_allclose(norm.denormalize(norm(torch.as_tensor(allx))).numpy(), allx, rtol=1e-10)
+
+
+def test_identity_before_data():
+    x = torch.randn(3, 4)
+    torch.testing.assert_close(RunningNormalizer(4)(x), x)
+
+
+def test_symmetric_statistics_make_normalisation_equivariant():
+    rng = np.random.default_rng(1)
+    norm = RunningNormalizer(4, REP)
+    norm.update(rng.normal([1.0, -2.0, 5.0, 0.5], [1.0, 3.0, 2.0, 0.1], (500, 4)))  # very asymmetric data
+    mean, std = norm.statistics()
+    m = torch.as_tensor(REP.matrix(1))
+    torch.testing.assert_close(m @ mean, mean)  # invariant mean (the sign-flipped coordinate's is 0)
+    assert mean[2] == 0 and std[0] == std[1]
+    x = torch.as_tensor(rng.standard_normal((10, 4)))
+    torch.testing.assert_close(norm(x @ m.T), norm(x) @ m.T)
+
+
+def test_bad_input_raises():
+    with pytest.raises(ValueError, match="NaN"):
+        RunningNormalizer(2).update(np.array([[np.nan, 0.0]]))
+    with pytest.raises(SymmetryError):
+        RunningNormalizer(3, REP)

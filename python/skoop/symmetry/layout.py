@@ -11,7 +11,7 @@ ever written by hand twice. How each kind transforms:
 | ``VelocityCommand`` (vx, vy, wz) | (vx, -vy, -wz) | (-vx, vy, -wz) |
 | ``Invariant`` | unchanged | unchanged |
 | ``Named`` (per-leg / per-body / side values) | entries swap by mirrored name | likewise |
-| ``Joints`` | the robot's joint symmetry | likewise |
+| ``Joints`` | the robot's joint symmetry (``signed=False``: permutation only) | likewise |
 
 Names mirror token by token ("FL_thigh" <-> "FR_thigh", "right" <-> "left"),
 see :data:`MIRRORED_TOKENS`.
@@ -135,16 +135,20 @@ class Named(Kind):
 
 @dataclass(frozen=True)
 class Joints(Kind):
-    """Joint-space values (positions, velocities, actions, torques)."""
+    """Joint-space values. Signed ones (positions, velocities, actions,
+    torques) follow the robot's joint reflection; unsigned per-joint
+    magnitudes (friction, damping, gain factors) only move with their joint."""
 
     symmetry: JointSymmetry
+    signed: bool = True
 
     @property
     def dim(self) -> int:  # type: ignore[override]
         return len(self.symmetry.joint_names)
 
     def action(self, generator: str) -> Action:
-        return self.symmetry.action(generator)
+        perm, signs = self.symmetry.action(generator)
+        return (perm, signs) if self.signed else (perm, (1.0,) * len(perm))
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,36 @@
+"""Batched MuJoCo quadruped environments (CPU, multi-threaded) and their tasks.
+
+``make_task("stand-dance")`` builds a task with its default configuration;
+``RslRlVecEnv(task, device)`` adapts it to rsl-rl-lib.
+"""
+
+from __future__ import annotations
+
+from skoop.envs.legged import LeggedConfig, LeggedTask
+from skoop.envs.tasks.stand_dance import StandDance, StandDanceConfig
+from skoop.envs.vec_env import RslRlVecEnv
+from skoop.robots import get_robot
+
+TASKS: dict[str, tuple[type[LeggedTask], type[LeggedConfig]]] = {
+    "stand-dance": (StandDance, StandDanceConfig),
+}
+
+
+def task_config(name: str) -> LeggedConfig:
+    """The default configuration of task `name`."""
+    if name not in TASKS:
+        raise KeyError(f"unknown task {name!r}; known tasks: {sorted(TASKS)}")
+    return TASKS[name][1]()
+
+
+def make_task(name: str, cfg: LeggedConfig | None = None, robot: str = "cyberdog2") -> LeggedTask:
+    cls, cfg_cls = TASKS[name] if name in TASKS else (None, None)
+    if cls is None:
+        raise KeyError(f"unknown task {name!r}; known tasks: {sorted(TASKS)}")
+    cfg = cfg if cfg is not None else cfg_cls()
+    if not isinstance(cfg, cfg_cls):
+        raise TypeError(f"task {name!r} needs a {cfg_cls.__name__}, got {type(cfg).__name__}")
+    return cls(cfg, get_robot(robot))
+
+
+__all__ = ["TASKS", "LeggedConfig", "LeggedTask", "RslRlVecEnv", "make_task", "task_config"]

@@ -1,0 +1,568 @@
+"""What every quadruped task shares: control with actuation lag, domain
+randomisation, the observation history built from a declared layout,
+commands, the reward pipeline with its curriculum, terminations, resets, and
+mirroring a whole environment state (for the symmetry check).
+
+A task (one file in ``tasks/``) declares its scene, its observation terms,
+its privileged terms, its reward terms with weights, and any extra
+terminations; everything else happens here, vectorised over all envs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields
+
+import mujoco
+import numpy as np
+
+from skoop.envs import rotations as rot
+from skoop.envs.sim import BatchedSim
+from skoop.robots import RobotSpec
+from skoop.symmetry import C2, Field, ObservationLayout, Rep, mirror_name
+
+STANCE, SWING = 0, 1
+
+
+@dataclass
+class ControlConfig:
+    """Position PD inside MuJoCo: target = default + action_scale * a."""
+
+    decimation: int = 4  # physics sub-steps per policy step (dt_sim 0.005 -> 50 Hz)
+    swing_lag_substeps: int = 6  # a swing leg sees the action from 6 sub-steps ago
+    stance_lag_substeps: int = 1
+    swing_height: float = 0.019  # a foot whose centre is this far above the terrain is swinging
+    action_clip: float = 100.0
+
+
+@dataclass
+class RandomizationConfig:
+    """Ranges drawn per env; set `enabled=False` for nominal physics."""
+
+    enabled: bool = True
+    friction: tuple[float, float] = (1.0, 3.0)
+    restitution: tuple[float, float] = (0.0, 0.4)
+    added_mass: tuple[float, float] = (-0.5, 0.5)  # kg on the base
+    com_offset_xz: tuple[float, float] = (-0.01, 0.01)  # m, base centre of mass (y stays 0)
+    joint_friction: tuple[float, float] = (0.03, 0.08)
+    joint_damping: tuple[float, float] = (0.02, 0.06)
+    link_masses: bool = True
+    gain_factor: tuple[float, float] = (0.8, 1.2)  # Kp, Kd per joint, redrawn at each reset
+    push_interval_s: float = 5.0
+    push_velocity: float = 0.2  # m/s added to the base v_xy (0 disables pushes)
+    observation_noise: bool = True
+
+
+@dataclass
+class RewardCurriculumConfig:
+    """Negative weights start at `initial` x final and grow by `step` x final
+    when the mean per-step reward of resetting envs exceeds `threshold`."""
+
+    enabled: bool = True
+    initial: float = 0.6
+    step: float = 0.2
+    threshold: float = 0.2
+    every_steps: int = 200
+
+
+@dataclass
+class LeggedConfig:
+    num_envs: int = 64
+    seed: int = 0
+    sim_threads: int = 0  # 0: all cores
+    episode_length_s: float = 20.0
+    history: int = 3
+    control: ControlConfig = field(default_factory=ControlConfig)
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    reward_curriculum: RewardCurriculumConfig = field(default_factory=RewardCurriculumConfig)
+    allow_contact_steps: int = 30  # the first steps in which feet and rear calves may touch
+    joint_vel_scale: float = 0.0  # the reference feeds joint velocities x 0
+    eval_mode: bool = False  # no pushes, no observation noise, no curricula
+    ood_orientation_deg: float = 0.0  # initial roll, pitch, yaw each + U(+-this) (paper: 15)
+    # overrides for robustness tests (None: use the randomisation)
+    friction: float | None = None
+    added_mass: float | None = None
+    push_velocity: float | None = None
+    armature: float | None = None
+
+
+@dataclass(frozen=True)
+class ObsTerm:
+    """One field of an observation and how to compute it from the task (raw,
+    before the field's scale); noise is uniform +-noise after scaling."""
+
+    field: Field
+    compute: Callable[[LeggedTask], np.ndarray]
+    noise: float = 0.0
+
+
+class LeggedTask:
+    """Base class of the tasks. Arrays are numpy, leading axis = env."""
+
+    cfg: LeggedConfig
+
+    def __init__(self, cfg: LeggedConfig, robot: RobotSpec):
+        self.cfg, self.robot = cfg, robot
+        self.rng = np.random.default_rng(cfg.seed)
+        spec = robot.spec()
+        self.build_scene(spec)
+        self.model = spec.compile()
+        if cfg.armature is not None:
+            self.model.dof_armature[6 : 6 + robot.num_joints] = cfg.armature
+        self.num_envs = cfg.num_envs
+        self.sim = BatchedSim(self.model, cfg.num_envs, cfg.sim_threads)
+        self.dt = self.model.opt.timestep * cfg.control.decimation
+        self.max_episode_length = int(round(cfg.episode_length_s / self.dt))
+        self._index_model()
+        self._declare()
+        self._allocate()
+        self._randomize_at_creation()
+        self.reset(np.arange(self.num_envs))
+        self.last_obs = self.observations(update_history=True)
+
+    # ------------------------------------------------------------------ to override
+
+    def build_scene(self, spec: mujoco.MjSpec) -> None:
+        """Add terrain and task objects to the robot's spec (default: a floor plane)."""
+        add_floor(spec)
+
+    def frame_terms(self) -> tuple[ObsTerm, ...]:
+        raise NotImplementedError
+
+    def privileged_terms(self) -> tuple[ObsTerm, ...]:
+        raise NotImplementedError
+
+    def reward_terms(self) -> Mapping[str, Callable[[], np.ndarray]]:
+        """Reward functions by name; their weights are the fields of cfg.rewards."""
+        raise NotImplementedError
+
+    def extra_terminations(self) -> np.ndarray:
+        return np.zeros(self.num_envs, dtype=bool)
+
+    def initial_base_height(self) -> float:
+        return self.sit_height
+
+    def reset_task(self, ids: np.ndarray) -> None:
+        """Task state to draw at reset (commands, objects)."""
+
+    def terrain_height(self, xy: np.ndarray) -> np.ndarray:
+        """Terrain height under points (..., 2); flat ground by default."""
+        return np.zeros(xy.shape[:-1])
+
+    def mirror_task_state(self, src: np.ndarray, dst: np.ndarray) -> None:
+        """Write into envs `dst` the sagittal mirror of the task state of envs `src`."""
+
+    # ------------------------------------------------------------------ set-up
+
+    def _index_model(self) -> None:
+        r, m = self.robot, self.model
+        self.nj = r.num_joints
+        self.default_q = r.pose(r.default_pose)
+        self.sit_q = r.pose(r.sit_pose)
+        lo, hi = m.jnt_range[1 : 1 + self.nj].T
+        self.q_limits = (lo, hi)
+        mid, half = (lo + hi) / 2, (hi - lo) / 2
+        self.q_soft_limits = (mid - 0.95 * half, mid + 0.95 * half)
+        self.feet = [f"{leg}_foot" for leg in r.legs]
+        self.leg_of_joint = np.repeat(np.arange(len(r.legs)), len(r.joint_kinds))
+        self.contact_names = list(r.contact_bodies)
+        self.contact_slices = [self.sim.sensor_slice(f"contact_{b}") for b in self.contact_names]
+        self.foot_slices = {q: [self.sim.sensor_slice(f"{leg}_foot_{q}") for leg in r.legs] for q in ("pos", "linvel", "angvel")}
+        self.robot_geoms = np.array([g for g in range(m.ngeom) if m.geom_contype[g] == 2])
+        self.base_id = m.body(r.base_body).id
+        self.sit_height = self._standing_height(self.sit_q)
+        # joint-space reflection for mirroring states and parameters
+        perm, signs = r.symmetry.action("sagittal")
+        self.joint_perm, self.joint_signs = np.asarray(perm), np.asarray(signs)
+        self.leg_perm = np.array([r.legs.index(mirror_name(leg, "sagittal")) for leg in r.legs])
+        self.body_perm = np.array([self.contact_names.index(mirror_name(b, "sagittal")) for b in self.contact_names])
+
+    def _standing_height(self, q: np.ndarray) -> float:
+        """Base height at which the lowest foot just touches flat ground (+2 mm)."""
+        d = mujoco.MjData(self.model)
+        d.qpos[:7] = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+        d.qpos[7 : 7 + self.nj] = q
+        mujoco.mj_kinematics(self.model, d)
+        lowest = min(d.xpos[self.model.body(f).id][2] for f in self.feet)
+        return -lowest + self.robot.foot_radius + 0.002
+
+    def _declare(self) -> None:
+        self._frame_terms = self.frame_terms()
+        self._privileged_terms = self.privileged_terms()
+        self.frame_layout = ObservationLayout(tuple(t.field for t in self._frame_terms), "frame")
+        self.policy_layout = self.frame_layout.history(self.cfg.history)
+        self.privileged_layout = ObservationLayout(tuple(t.field for t in self._privileged_terms), "privileged")
+        self._frame_scales = self.frame_layout.scales()
+        self._frame_noise = np.concatenate([np.full(t.field.kind.dim, t.noise) for t in self._frame_terms])
+        self._privileged_scales = self.privileged_layout.scales()
+        self._rewards = self.reward_terms()
+        weights = {f.name: getattr(self.cfg.rewards, f.name) for f in fields(self.cfg.rewards)}
+        if set(weights) != set(self._rewards):
+            raise ValueError(
+                f"{type(self).__name__}: reward weights {sorted(set(weights) - set(self._rewards))} have no term,"
+                f" terms {sorted(set(self._rewards) - set(weights))} have no weight"
+            )
+        self.reward_weights = {k: w * self.dt for k, w in weights.items() if w != 0.0}
+
+    def representations(self, group=C2) -> dict[str, Rep]:
+        """The representation of every observation group and of the actions."""
+        return {
+            "policy": self.policy_layout.rep(group),
+            "privileged": self.privileged_layout.rep(group),
+            "koopman": self.frame_layout.rep(group),
+            "actions": self.robot.symmetry.rep(group),
+        }
+
+    def _allocate(self) -> None:
+        n, nj = self.num_envs, self.nj
+        self.actions = np.zeros((n, nj))
+        self.last_actions = np.zeros((n, nj))
+        self.older_actions = np.zeros((n, nj))  # a_{t-2}, for the swing-leg lag
+        self.last_joint_vel = np.zeros((n, nj))
+        self.prev_joint_pos = np.zeros((n, nj))
+        self.episode_step = np.zeros(n, dtype=np.int64)
+        self.gait_index = np.zeros(n)
+        self.first_foot_pos = np.zeros((n, len(self.feet), 3))
+        self.history = np.zeros((n, self.cfg.history, self.frame_layout.dim))
+        self.episode_sums = {k: np.zeros(n) for k in self.reward_weights}
+        self.episode_reward = np.zeros(n)
+        self.common_step = 0
+        self.curriculum_scale = self.cfg.reward_curriculum.initial if self._curriculum_on else 1.0
+        self.kp_factor = np.ones((n, nj))
+        self.kd_factor = np.ones((n, nj))
+        self.push_interval = max(1, int(round(self.cfg.randomization.push_interval_s / self.dt)))
+
+    @property
+    def _curriculum_on(self) -> bool:
+        return self.cfg.reward_curriculum.enabled and not self.cfg.eval_mode
+
+    # ------------------------------------------------------------------ randomisation
+
+    def _randomize_at_creation(self) -> None:
+        """Per-env physical parameters, fixed for the env's life (as the reference)."""
+        dr, n, m, sim = self.cfg.randomization, self.num_envs, self.model, self.sim
+        on = dr.enabled
+
+        def draw(lo_hi, shape=()):
+            lo, hi = lo_hi
+            return self.rng.uniform(lo, hi, (n,) + shape) if on else np.full((n,) + shape, (lo + hi) / 2)
+
+        self.friction = np.full(n, self.cfg.friction) if self.cfg.friction is not None else draw(dr.friction)
+        self.restitution = draw(dr.restitution) if on else np.zeros(n)
+        self.added_mass = np.full(n, self.cfg.added_mass) if self.cfg.added_mass is not None else (draw(dr.added_mass) if on else np.zeros(n))
+        self.com_offset = np.zeros((n, 3))
+        if on:
+            self.com_offset[:, [0, 2]] = self.rng.uniform(*dr.com_offset_xz, (n, 2))
+        self.joint_friction = draw(dr.joint_friction, (self.nj,))
+        self.joint_damping = draw(dr.joint_damping, (self.nj,))
+        nominal = {name: m.body(name).mass[0] for name in self.contact_names}
+        self.link_mass_offset = np.zeros((n, len(self.contact_names)))
+        if on and dr.link_masses:
+            for i, name in enumerate(self.contact_names):
+                link, mass = name.split("_")[-1], nominal[name]
+                lo, hi = {"hip": (0.0, 0.1), "thigh": (max(-0.05, -mass / 2), 0.05), "calf": (max(-0.05, -mass / 2), 0.05), "foot": (max(-0.01, -mass / 2), 0.01)}.get(link, (0.0, 0.0))
+                self.link_mass_offset[:, i] = self.rng.uniform(lo, hi, n)
+        self._apply_physical_parameters()
+
+    def _apply_physical_parameters(self) -> None:
+        m, sim = self.model, self.sim
+        friction = sim.expand("geom_friction")
+        friction[:, :, 0] = self.friction[:, None]  # robot and terrain alike: contacts use the max
+        # restitution as the contact damping ratio z of MuJoCo's soft contacts,
+        # from e = exp(-pi z / sqrt(1 - z^2)): e = 0 -> z = 1 (no bounce)
+        solref = sim.expand("geom_solref")
+        e = np.clip(self.restitution, 1e-6, 0.99)
+        z = np.where(self.restitution <= 1e-6, 1.0, -np.log(e) / np.sqrt(np.pi**2 + np.log(e) ** 2))
+        solref[:, self.robot_geoms, 1] = z[:, None]
+        mass = sim.expand("body_mass")
+        for i, name in enumerate(self.contact_names):
+            mass[:, m.body(name).id] = m.body(name).mass[0] + self.link_mass_offset[:, i]
+        mass[:, self.base_id] += self.added_mass
+        sim.expand("body_ipos")[:, self.base_id] = m.body_ipos[self.base_id] + self.com_offset
+        sim.expand("dof_frictionloss")[:, 6 : 6 + self.nj] = self.joint_friction
+        sim.expand("dof_damping")[:, 6 : 6 + self.nj] = self.joint_damping
+        sim.set_const()
+        self._gain, self._bias = sim.expand("actuator_gainprm"), sim.expand("actuator_biasprm")
+
+    def _apply_gains(self, ids: np.ndarray) -> None:
+        r = self.robot
+        self._gain[ids, :, 0] = r.kp * self.kp_factor[ids]
+        self._bias[ids, :, 1] = -r.kp * self.kp_factor[ids]
+        self._bias[ids, :, 2] = -r.kd * self.kd_factor[ids]
+
+    # ------------------------------------------------------------------ reset
+
+    def reset(self, ids: np.ndarray) -> None:
+        ids = np.asarray(ids, dtype=np.int64)
+        if len(ids) == 0:
+            return
+        k = len(ids)
+        dr = self.cfg.randomization
+        if dr.enabled:
+            self.kp_factor[ids] = self.rng.uniform(*dr.gain_factor, (k, self.nj))
+            self.kd_factor[ids] = self.rng.uniform(*dr.gain_factor, (k, self.nj))
+        self._apply_gains(ids)
+        qpos = np.zeros((k, self.model.nq))
+        qvel = np.zeros((k, self.model.nv))
+        qpos[:, 2] = self.initial_base_height()
+        qpos[:, 3:7] = self.initial_orientation(k)
+        qpos[:, 7 : 7 + self.nj] = self.sit_q + self.rng.uniform(-0.1, 0.1, (k, self.nj))
+        qvel[:, 0:6] = self.rng.uniform(-0.1, 0.1, (k, 6))
+        qvel[:, 6 : 6 + self.nj] = self.rng.uniform(-0.1, 0.1, (k, self.nj))
+        self.place_robot(ids, qpos)
+        self.sim.set_state(ids, qpos, qvel)
+        self._refresh()
+        # the reference fills its action history with the action that holds the current pose
+        hold = (qpos[:, 7 : 7 + self.nj] - self.default_q) / self.robot.action_scale
+        self.actions[ids] = self.last_actions[ids] = self.older_actions[ids] = hold
+        self.last_joint_vel[ids] = qvel[:, 6 : 6 + self.nj]
+        self.episode_step[ids] = 0
+        self.gait_index[ids] = 0.0
+        self.history[ids] = 0.0
+        for s in self.episode_sums.values():
+            s[ids] = 0.0
+        self.episode_reward[ids] = 0.0
+        self.prev_joint_pos[ids] = self.joint_pos[ids]
+        self.first_foot_pos[ids] = self.foot_pos[ids]
+        self.reset_task(ids)
+
+    def initial_orientation(self, k: int) -> np.ndarray:
+        deg = self.cfg.ood_orientation_deg
+        if deg <= 0:
+            return np.tile([1.0, 0.0, 0.0, 0.0], (k, 1))
+        roll, pitch, yaw_ = np.radians(self.rng.uniform(-deg, deg, (3, k)))
+        return rot.from_euler(roll, pitch, yaw_)
+
+    def place_robot(self, ids: np.ndarray, qpos: np.ndarray) -> None:
+        """Move the reset robots (qpos rows for `ids`) to their env origin."""
+
+    # ------------------------------------------------------------------ state
+
+    def _refresh(self) -> None:
+        q, v, sd = self.sim.qpos, self.sim.qvel, self.sim.sensordata
+        nj = self.nj
+        self.base_pos = q[:, 0:3].copy()
+        self.base_quat = q[:, 3:7].copy()
+        self.base_lin_vel_world = v[:, 0:3].copy()
+        self.base_ang_vel = v[:, 3:6].copy()  # MuJoCo's free joint: body frame
+        self.base_lin_vel = rot.rotate_inverse(self.base_quat, self.base_lin_vel_world)
+        n = self.num_envs
+        self.projected_gravity = rot.rotate_inverse(self.base_quat, np.tile([0.0, 0.0, -1.0], (n, 1)))
+        self.projected_forward = rot.rotate_inverse(self.base_quat, np.tile([1.0, 0.0, 0.0], (n, 1)))
+        self.body_x = rot.rotate(self.base_quat, np.tile([1.0, 0.0, 0.0], (n, 1)))
+        self.heading = np.arctan2(self.body_x[:, 1], self.body_x[:, 0])
+        self.joint_pos = q[:, 7 : 7 + nj].copy()
+        self.joint_vel = v[:, 6 : 6 + nj].copy()
+        self.foot_pos = np.stack([sd[:, s] for s in self.foot_slices["pos"]], axis=1)
+        self.foot_vel = np.stack([sd[:, s] for s in self.foot_slices["linvel"]], axis=1)
+        self.foot_angvel = np.stack([sd[:, s] for s in self.foot_slices["angvel"]], axis=1)
+        self.foot_height = self.foot_pos[..., 2] - self.terrain_height(self.foot_pos[..., :2])
+        self.contact_force = np.stack([np.linalg.norm(sd[:, s][:, 1:4], axis=1) for s in self.contact_slices], axis=1)
+        self.torques = self.sim.actuator_force.copy()
+
+    def contact(self, names: tuple[str, ...], threshold: float) -> np.ndarray:
+        """(N, len(names)) bool: which of the named bodies touch with more than `threshold` N."""
+        idx = [self.contact_names.index(b) for b in names]
+        return self.contact_force[:, idx] > threshold
+
+    def rear_terrain_height(self) -> np.ndarray:
+        rear = [i for i, leg in enumerate(self.robot.legs) if leg[0] == "R"]
+        return self.terrain_height(self.foot_pos[:, rear, :2]).mean(axis=1)
+
+    # ------------------------------------------------------------------ step
+
+    def step(self, actions: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, dict]:
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.shape != (self.num_envs, self.nj):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self.nj}), got {actions.shape}")
+        if not np.all(np.isfinite(actions)):
+            bad = np.argwhere(~np.isfinite(actions))[0]
+            raise ValueError(f"actions contain NaN or infinity (env {bad[0]}, joint {self.robot.joint_names[bad[1]]})")
+        c = self.cfg.control
+        self.older_actions[:] = self.last_actions
+        self.last_actions[:] = self.actions
+        self.actions[:] = np.clip(actions, -c.action_clip, c.action_clip)
+        self.last_joint_vel[:] = self.joint_vel
+        self.prev_joint_pos[:] = self.joint_pos
+        self.sim.step(self._control_sequence())
+        self.episode_step += 1
+        self.common_step += 1
+        self.gait_index = (self.gait_index + self.dt * self.gait_frequency) % 1.0
+        self._refresh()
+        self.pre_reward_update()
+        rewards = self._compute_rewards()
+        time_outs = self.episode_step >= self.max_episode_length
+        terminated = self._terminations()
+        dones = terminated | time_outs
+        log = self._handle_resets(np.flatnonzero(dones))
+        self._push()
+        self.last_obs = self.observations(update_history=True)
+        return self.last_obs, rewards, dones, time_outs, log
+
+    gait_frequency = 2.5  # Hz
+
+    def pre_reward_update(self) -> None:
+        """Per-step task bookkeeping before rewards (commands, object state)."""
+
+    def _control_sequence(self) -> np.ndarray:
+        """Position targets per sub-step with the actuation lag: at sub-step j of
+        this policy step a leg with lag L sees the action of policy step
+        floor((j - L) / decimation) relative to now (0, -1 or -2)."""
+        c, r = self.cfg.control, self.robot
+        swing = self.foot_height > c.swing_height  # (N, legs) at the start of the step
+        lag = np.where(swing, c.swing_lag_substeps, c.stance_lag_substeps)[:, self.leg_of_joint]  # (N, nj)
+        history = np.stack([self.actions, self.last_actions, self.older_actions])  # now, -1, -2
+        seq = np.empty((self.num_envs, c.decimation, self.nj))
+        for j in range(c.decimation):
+            back = np.clip(-np.floor((j - lag) / c.decimation).astype(int), 0, 2)
+            seq[:, j] = np.take_along_axis(history, back[None], axis=0)[0]
+        return self.default_q + r.action_scale * seq
+
+    def _compute_rewards(self) -> np.ndarray:
+        total = np.zeros(self.num_envs)
+        self.reward_terms_last = {}  # weighted terms of this step, before clipping
+        for name, weight in self.reward_weights.items():
+            w = weight * self.curriculum_scale if weight < 0 else weight
+            term = self._rewards[name]() * w
+            self.reward_terms_last[name] = term
+            total += term
+            self.episode_sums[name] += term
+        total = np.clip(total, 0.0, None)  # only positive rewards, as the reference
+        self.episode_reward += total
+        return total
+
+    def _terminations(self) -> np.ndarray:
+        s = self.episode_step
+        early = s <= self.cfg.allow_contact_steps
+        banned = self.contact(self.termination_bodies(), 1.0).any(axis=1)
+        allowed = self.contact(self.allowed_initial_bodies(), 1.0).any(axis=1)
+        contact = banned & ~(early & allowed)
+        lo, hi = self.q_limits
+        margin = math.radians(5)
+        near_limit = ((self.joint_pos < lo + margin) | (self.joint_pos > hi - margin)).any(axis=1) & (s > 3)
+        window = (s >= 4) & (s <= self.cfg.allow_contact_steps)
+        rear = [i for i, leg in enumerate(self.robot.legs) if leg[0] == "R"]
+        rear_up = (self.foot_height[:, rear] > 0.06).any(axis=1) & window
+        jump = (np.abs(self.joint_pos - self.prev_joint_pos) > 0.3).any(axis=1) & window
+        return contact | near_limit | rear_up | jump | self.extra_terminations()
+
+    def termination_bodies(self) -> tuple[str, ...]:
+        return ("base", "FR_thigh", "FL_thigh", "FR_calf", "FL_calf", "FR_foot", "FL_foot", "RL_thigh", "RR_thigh")
+
+    def allowed_initial_bodies(self) -> tuple[str, ...]:
+        return ("FL_foot", "FR_foot", "RL_foot", "RR_foot", "RL_calf", "RR_calf")
+
+    def _handle_resets(self, ids: np.ndarray) -> dict:
+        log: dict[str, float] = {}
+        if len(ids):
+            steps = np.maximum(self.episode_step[ids], 1)
+            for name, sums in self.episode_sums.items():
+                log[f"episode/reward_{name}"] = float(np.mean(sums[ids] / steps / self.dt))
+            per_step = float(np.mean(self.episode_reward[ids] / steps))
+            log["episode/reward_per_step"] = per_step
+            log["episode/length"] = float(np.mean(self.episode_step[ids]))
+            self.update_curricula(ids, log)
+            if self._curriculum_on and self.common_step % self.cfg.reward_curriculum.every_steps == 0 and per_step > self.cfg.reward_curriculum.threshold:
+                self.curriculum_scale = min(1.0, self.curriculum_scale + self.cfg.reward_curriculum.step)
+            log["curriculum/negative_reward_scale"] = self.curriculum_scale
+        self.reset(ids)
+        return log
+
+    def update_curricula(self, ids: np.ndarray, log: dict) -> None:
+        """Task curricula, given the envs about to reset (before their sums are cleared)."""
+
+    def _push(self) -> None:
+        """Every push interval, a random change of the base's horizontal velocity
+        (the override's size in evaluation, none there by default)."""
+        if self.cfg.push_velocity is not None:
+            v = self.cfg.push_velocity
+        else:
+            v = 0.0 if self.cfg.eval_mode else self.cfg.randomization.push_velocity
+        if v <= 0 or self.common_step % self.push_interval:
+            return
+        self.sim.qvel[:, 0:2] += self.rng.uniform(-v, v, (self.num_envs, 2))
+
+    # ------------------------------------------------------------------ observations
+
+    def frame(self) -> np.ndarray:
+        """The current observation frame (with noise, unless disabled or in evaluation)."""
+        return self._evaluate(self._frame_terms, self._frame_scales, noise=True)
+
+    def observations(self, update_history: bool = False) -> dict[str, np.ndarray]:
+        """The observation groups; with `update_history` the current frame is
+        appended to the history first (once per step)."""
+        if update_history:
+            self.history[:, :-1] = self.history[:, 1:]
+            self.history[:, -1] = self.frame()
+        policy = self.history.reshape(self.num_envs, -1)
+        return {
+            "policy": policy.astype(np.float32),
+            "privileged": self._evaluate(self._privileged_terms, self._privileged_scales, noise=False).astype(np.float32),
+            "koopman": self.history[:, -1].astype(np.float32),
+        }
+
+    def _evaluate(self, terms: tuple[ObsTerm, ...], scales: np.ndarray, noise: bool) -> np.ndarray:
+        x = np.concatenate([np.asarray(t.compute(self), dtype=np.float64).reshape(self.num_envs, -1) for t in terms], axis=1) * scales
+        if noise and self.cfg.randomization.observation_noise and not self.cfg.eval_mode:
+            amp = self._frame_noise
+            x = x + self.rng.uniform(-1.0, 1.0, x.shape) * amp
+        return x
+
+    def normalized(self, value: np.ndarray, lo_hi: tuple[float, float]) -> np.ndarray:
+        """A randomised parameter mapped from its range to [-1, 1]."""
+        lo, hi = lo_hi
+        return 2.0 * (value - lo) / (hi - lo) - 1.0 if hi > lo else np.zeros_like(value)
+
+    # ------------------------------------------------------------------ mirroring
+
+    def mirror_env(self, src: np.ndarray, dst: np.ndarray) -> None:
+        """Make envs `dst` the exact sagittal mirror of envs `src`: physical
+        parameters, simulation state, action history and task state."""
+        jp, js, lp = self.joint_perm, self.joint_signs, self.leg_perm
+        for name in ("friction", "restitution", "added_mass"):
+            getattr(self, name)[dst] = getattr(self, name)[src]
+        self.com_offset[dst] = self.com_offset[src] * np.array([1.0, -1.0, 1.0])
+        for name in ("joint_friction", "joint_damping", "kp_factor", "kd_factor"):
+            getattr(self, name)[dst] = getattr(self, name)[src][:, jp]
+        self.link_mass_offset[dst] = self.link_mass_offset[src][:, self.body_perm]
+        self._apply_physical_parameters()
+        self._apply_gains(dst)
+        q_src, v_src = self.sim.qpos[src].copy(), self.sim.qvel[src].copy()
+        qpos, qvel = q_src.copy(), v_src.copy()
+        qpos[:, :3] = self.mirror_world_points(qpos[:, :3])
+        qpos[:, 3:7] = rot.mirror_quat_sagittal(qpos[:, 3:7])
+        qpos[:, 7 : 7 + self.nj] = qpos[:, 7 : 7 + self.nj][:, jp] * js
+        qvel[:, :3] = qvel[:, :3] * np.array([1.0, -1.0, 1.0])
+        qvel[:, 3:6] = qvel[:, 3:6] * np.array([-1.0, 1.0, -1.0])
+        qvel[:, 6 : 6 + self.nj] = qvel[:, 6 : 6 + self.nj][:, jp] * js
+        self.mirror_extra_state(qpos, qvel)
+        # both halves restart from the same solver state (a cold warm start) and current sensors
+        self.sim.set_state(src, q_src, v_src)
+        self.sim.set_state(dst, qpos, qvel)
+        for name in ("actions", "last_actions", "older_actions", "last_joint_vel"):
+            getattr(self, name)[dst] = getattr(self, name)[src][:, jp] * js
+        self.episode_step[dst] = self.episode_step[src]
+        self.gait_index[dst] = (self.gait_index[src] + 0.5) % 1.0  # left and right gait phases swap
+        self.first_foot_pos[dst] = self.mirror_world_points(self.first_foot_pos[src][:, lp])
+        self.prev_joint_pos[dst] = self.prev_joint_pos[src][:, jp] * js
+        self.mirror_task_state(src, dst)
+        self._refresh()
+        # the history holds past frames: mirror them with the frame's representation
+        rep = self.frame_layout.rep(C2)
+        self.history[dst] = rep.act(1, self.history[src])
+
+    def mirror_world_points(self, p: np.ndarray) -> np.ndarray:
+        """World points mirrored through the env's x-z plane (y -> -y about the origin)."""
+        return p * np.array([1.0, -1.0, 1.0])
+
+    def mirror_extra_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Mirror the state of task objects (beyond the robot) in these rows."""
+
+
+def add_floor(spec: mujoco.MjSpec, friction: float = 1.0) -> None:
+    """A ground plane that collides with the robot only (contype 1, conaffinity 2)."""
+    spec.worldbody.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=1, conaffinity=2, friction=[friction, 0.005, 0.0001]
+    )
+    spec.worldbody.add_light(pos=[0, 0, 3], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)

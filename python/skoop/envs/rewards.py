@@ -1,0 +1,152 @@
+"""Reward terms shared by the tasks (TASKS.md tables), vectorised over envs.
+
+Each takes the task and returns one value per env, before its weight. The
+task file says which terms it uses, with which weight and parameters.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from skoop.envs.rotations import wrap_to_pi
+
+if TYPE_CHECKING:
+    from skoop.envs.legged import LeggedTask
+
+LIFT_LOW, LIFT_TARGET = 0.15, 0.42  # base height band of the bipedal stance (m above the rear feet)
+FOOT_OFFSETS = {"FL": 0.5, "FR": 0.0, "RL": 0.0, "RR": 0.5}  # gait phase per foot: rear legs 180 deg apart
+
+
+def _rear(t: LeggedTask) -> list[int]:
+    return [i for i, leg in enumerate(t.robot.legs) if leg[0] == "R"]
+
+
+def foot_phases(t: LeggedTask) -> np.ndarray:
+    """(N, legs) phase of each foot's gait cycle in [0, 1)."""
+    return (t.gait_index[:, None] + np.array([FOOT_OFFSETS[leg] for leg in t.robot.legs])) % 1.0
+
+
+def _normal_cdf(x: np.ndarray) -> np.ndarray:
+    # Abramowitz & Stegun 7.1.26 (error < 1.5e-7): numpy has no erf, and this
+    # keeps the env free of a scipy dependency
+    z = np.abs(x) / np.sqrt(2.0)
+    k = 1.0 / (1.0 + 0.3275911 * z)
+    poly = k * (0.254829592 + k * (-0.284496736 + k * (1.421413741 + k * (-1.453152027 + k * 1.061405429))))
+    erf = 1.0 - poly * np.exp(-z * z)
+    return 0.5 * (1.0 + np.sign(x) * erf)
+
+
+def desired_contact(t: LeggedTask, duty: float = 0.5, kappa: float = 0.07) -> np.ndarray:
+    """Smoothed stance indicator per foot: 1 in the first `duty` of the cycle."""
+    p = foot_phases(t)
+    cdf = _normal_cdf
+    return cdf(p / kappa) * (1 - cdf((p - duty) / kappa)) + cdf((p - 1) / kappa) * (1 - cdf((p - duty - 1) / kappa))
+
+
+def upright_vector(t: LeggedTask, lean: float) -> np.ndarray:
+    """The target direction of the body x axis: [lean, 0, 1] turned by the heading, normalised."""
+    c, s = np.cos(t.heading), np.sin(t.heading)
+    u = np.stack([lean * c, lean * s, np.ones_like(c)], axis=1)
+    return u / np.linalg.norm(u, axis=1, keepdims=True)
+
+
+def upright_cos(t: LeggedTask, lean: float) -> np.ndarray:
+    return np.sum(t.body_x * upright_vector(t, lean), axis=1)
+
+
+def stand_scale(t: LeggedTask, lean: float) -> np.ndarray:
+    """is_stand x height_scale: tracking only counts while standing up on the rear legs."""
+    is_stand = upright_cos(t, lean) > 0.9
+    h = t.base_pos[:, 2] - t.rear_terrain_height()
+    return is_stand * (np.clip(h, 0.25, 0.35) - 0.25) / 0.1
+
+
+def tracking_lin_vel(t: LeggedTask, lean: float) -> np.ndarray:
+    c, s = np.cos(t.heading), np.sin(t.heading)
+    v = t.base_lin_vel_world
+    v_yaw = np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=1)
+    err = t.commands.values[:, :2] - v_yaw
+    return np.exp(-np.sum(err**2, axis=1) / 0.05) * stand_scale(t, lean)
+
+
+def tracking_ang_vel(t: LeggedTask, lean: float) -> np.ndarray:
+    err = wrap_to_pi(t.commands.values[:, 2] - t.heading) / np.pi
+    return np.exp(-(err**2) / 0.05) * stand_scale(t, lean)
+
+
+def upright(t: LeggedTask, lean: float) -> np.ndarray:
+    return (0.5 * upright_cos(t, lean) + 0.5) ** 2
+
+
+def lift_up_linear(t: LeggedTask, relative_to_feet: bool = True) -> np.ndarray:
+    h = t.base_pos[:, 2] - (t.rear_terrain_height() if relative_to_feet else 0.0)
+    return np.clip((h - LIFT_LOW) / (LIFT_TARGET - LIFT_LOW), 0.0, 1.0)
+
+
+def feet_slip(t: LeggedTask) -> np.ndarray:
+    near = t.foot_height < 0.03
+    slip = np.sum(t.foot_vel[..., :2] ** 2, axis=2) + (t.foot_angvel[..., 2] / np.pi) ** 2
+    return np.sum(near * slip, axis=1)
+
+
+def feet_clearance(t: LeggedTask) -> np.ndarray:
+    """Rear feet follow a swing-height profile while they should be in the air."""
+    rear = _rear(t)
+    p = foot_phases(t)[:, rear]
+    phase = 1.0 - np.abs(1.0 - 2.0 * np.clip(2.0 * p - 1.0, 0.0, 1.0))
+    target = 0.05 * phase + 0.02
+    err = (target - t.foot_height[:, rear]) ** 2 * (1.0 - desired_contact(t)[:, rear])
+    return np.sum(err, axis=1) * (t.episode_step > t.cfg.allow_contact_steps)
+
+
+def collision(t: LeggedTask, bodies: tuple[str, ...]) -> np.ndarray:
+    return np.sum(t.contact(bodies, 0.1), axis=1) * (t.episode_step > t.cfg.allow_contact_steps)
+
+
+def torque_limits(t: LeggedTask) -> np.ndarray:
+    return np.sum(np.clip(np.abs(t.torques) - 0.5 * t.robot.torque_limit, 0.0, None), axis=1)
+
+
+def rear_air(t: LeggedTask) -> np.ndarray:
+    legs = t.robot.legs
+    rear = [leg for leg in legs if leg[0] == "R"]
+    feet = t.contact(tuple(f"{leg}_foot" for leg in rear), 0.1)
+    calves = t.contact(tuple(f"{leg}_calf" for leg in rear), 0.1)
+    return np.all(~feet, axis=1) + np.sum(calves & ~feet, axis=1)
+
+
+def action_rate(t: LeggedTask) -> np.ndarray:
+    return np.sum((t.last_actions - t.actions) ** 2, axis=1)
+
+
+def action_q_diff(t: LeggedTask) -> np.ndarray:
+    target = t.default_q + t.robot.action_scale * t.actions
+    return np.sum((target - t.joint_pos) ** 2, axis=1) * (t.episode_step <= t.cfg.allow_contact_steps)
+
+
+def dof_vel(t: LeggedTask) -> np.ndarray:
+    return np.sum(t.joint_vel**2, axis=1)
+
+
+def dof_acc(t: LeggedTask) -> np.ndarray:
+    return np.sum(((t.joint_vel - t.last_joint_vel) / t.dt) ** 2, axis=1)
+
+
+def dof_pos_limits(t: LeggedTask) -> np.ndarray:
+    lo, hi = t.q_soft_limits
+    return np.sum(np.clip(lo - t.joint_pos, 0.0, None) + np.clip(t.joint_pos - hi, 0.0, None), axis=1)
+
+
+def foot_shift(t: LeggedTask) -> np.ndarray:
+    """First steps only: rear feet stay where they started (2 cm up), front
+    feet drift neither backwards nor sideways."""
+    rear = _rear(t)
+    front = [i for i in range(len(t.robot.legs)) if i not in rear]
+    start = t.first_foot_pos.copy()
+    start[:, rear, 2] = 0.02
+    rear_shift = np.sum(np.linalg.norm(t.foot_pos[:, rear] - start[:, rear], axis=2), axis=1)
+    back = np.clip(t.first_foot_pos[:, front, 0] - t.foot_pos[:, front, 0], 0.0, None)
+    side = np.abs(t.foot_pos[:, front, 1] - t.first_foot_pos[:, front, 1])
+    return (rear_shift + np.sum(back + side, axis=1)) * (t.episode_step <= t.cfg.allow_contact_steps)

@@ -1,0 +1,57 @@
+"""N independent copies of one compiled scene, stepped by MuJoCo in C threads.
+
+A thin layer over ``mujoco.batch.Batch`` (MuJoCo >= 4): live numpy views of
+the state, per-env model parameters, and sub-step control sequences. Derived
+quantities (sensors: contacts, foot frames) describe the state at the start
+of the last physics sub-step, as MuJoCo computes them during ``mj_step``;
+qpos and qvel are current.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+try:
+    import mujoco.batch as _batch
+except ImportError as e:  # pragma: no cover - depends on the installed MuJoCo
+    raise ImportError("skoop's environments need MuJoCo >= 4 (mujoco.batch); pip install 'mujoco>=4'") from e
+
+
+class BatchedSim:
+    def __init__(self, model: mujoco.MjModel, num_envs: int, nthread: int = 0):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be at least 1, got {num_envs}")
+        self.model = model
+        self.num_envs = num_envs
+        self.batch = _batch.Batch(model, num_envs, nthread)
+        # bind outputs before the first call: a field bound later reads 0 until the next call
+        self.qpos, self.qvel, self.ctrl = (self.batch.bind(f) for f in ("qpos", "qvel", "ctrl"))
+        self.sensordata = self.batch.bind("sensordata")
+        self.actuator_force = self.batch.bind("actuator_force")
+        self.batch.reset()
+
+    def sensor_slice(self, name: str) -> slice:
+        s = self.model.sensor(name)
+        return slice(int(s.adr[0]), int(s.adr[0] + s.dim[0]))
+
+    def expand(self, field: str) -> np.ndarray:
+        """A live (num_envs, ...) view of a model field with per-env values."""
+        return self.batch.expand(field)
+
+    def set_const(self) -> None:
+        """Recompute derived constants after editing masses or inertias."""
+        self.batch.set_const()
+
+    def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Reset envs `ids` (sorted) to the given state, clearing their warm start."""
+        if len(ids) == 0:
+            return
+        self.batch.reset(ids=ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self.qpos[ids] = qpos
+        self.qvel[ids] = qvel
+        self.batch.forward(ids=ids)
+
+    def step(self, controls: np.ndarray) -> None:
+        """One sub-step per entry of controls (num_envs, nstep, nu), in C threads."""
+        self.batch.rollout(controls.shape[1], control=controls, record=())

@@ -1,0 +1,1 @@
+"""One file per task: its configuration, observation layout, rewards and terminations."""

@@ -1,0 +1,132 @@
+"""Stand dance: stand up on the rear legs and follow velocity and heading
+commands while stepping in place (TASKS.md "Common to stand dance and walk
+slope", "Stand dance specifics"). Flat ground."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from skoop.envs import rewards as R
+from skoop.envs.commands import CommandConfig, HeadingCommands
+from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm
+from skoop.robots import RobotSpec
+from skoop.symmetry import Axial, Field, Invariant, Joints, Named, Polar, VelocityCommand
+
+#: bodies whose contacts the critic sees and the collision term counts
+PENALISED = ("base", "FR_thigh", "FL_thigh", "FR_calf", "FL_calf", "FR_foot", "FL_foot", "RL_calf", "RR_calf", "RL_thigh", "RR_thigh")
+
+
+@dataclass
+class StandDanceRewards:
+    """Weights (multiplied by dt in the env); 0 disables a term."""
+
+    tracking_lin_vel: float = 0.8
+    tracking_ang_vel: float = 0.5
+    upright: float = 1.2
+    lift_up_linear: float = 0.8
+    feet_slip: float = -0.4
+    feet_clearance: float = -300.0
+    collision: float = -2.0
+    torque_limits: float = -0.01
+    rear_air: float = -0.5
+    action_rate: float = -0.03
+    action_q_diff: float = -1.0
+    dof_vel: float = -1e-4
+    dof_acc: float = -2.5e-7
+    dof_pos_limits: float = -10.0
+    foot_shift: float = -50.0
+
+
+@dataclass
+class StandDanceConfig(LeggedConfig):
+    rewards: StandDanceRewards = field(default_factory=StandDanceRewards)
+    commands: CommandConfig = field(default_factory=CommandConfig)
+    upright_lean: float = 0.2  # the body x axis should point along [0.2, 0, 1]
+
+
+class StandDance(LeggedTask):
+    cfg: StandDanceConfig
+
+    def __init__(self, cfg: StandDanceConfig, robot: RobotSpec):
+        # commands are drawn from the first reset on, inside LeggedTask.__init__;
+        # their timer step (dt) is only known once the scene is compiled
+        self.commands = HeadingCommands(cfg.commands, cfg.num_envs, 0.0, np.random.default_rng([cfg.seed, 1]))
+        super().__init__(cfg, robot)
+        self.commands.dt = self.dt
+
+    # --- observations: declared once; the policy history and its symmetry follow
+
+    def frame_terms(self) -> tuple[ObsTerm, ...]:
+        joints = Joints(self.robot.symmetry)
+        rear = self.rear_legs
+        rear_idx = [self.robot.legs.index(leg) for leg in rear]
+        return (
+            ObsTerm(Field("projected_gravity", Polar()), lambda t: t.projected_gravity, noise=0.05),
+            ObsTerm(Field("projected_forward", Polar()), lambda t: t.projected_forward, noise=0.05),
+            ObsTerm(Field("commands", VelocityCommand(), (2.0, 2.0, 0.25)), lambda t: t.commands.as_observation(t.heading)),
+            ObsTerm(Field("joint_pos", joints), lambda t: t.joint_pos - t.default_q, noise=0.01),
+            ObsTerm(Field("joint_vel", joints, self.cfg.joint_vel_scale), lambda t: t.joint_vel),
+            ObsTerm(Field("last_action", joints), lambda t: t.actions),
+            ObsTerm(Field("rear_clock", Named(rear)), lambda t: np.sin(2 * np.pi * R.foot_phases(t)[:, rear_idx])),
+        )
+
+    def privileged_terms(self) -> tuple[ObsTerm, ...]:
+        dr = self.cfg.randomization
+        return (
+            ObsTerm(Field("base_lin_vel", Polar(), 2.0), lambda t: t.base_lin_vel),
+            ObsTerm(Field("base_ang_vel", Axial(), 0.25), lambda t: t.base_ang_vel),
+            ObsTerm(Field("friction", Invariant()), lambda t: t.normalized(t.friction, dr.friction)),
+            ObsTerm(Field("restitution", Invariant()), lambda t: t.normalized(t.restitution, dr.restitution)),
+            ObsTerm(Field("joint_friction", Joints(self.robot.symmetry, signed=False)), lambda t: t.normalized(t.joint_friction, dr.joint_friction)),
+            ObsTerm(Field("com_offset", Polar()), lambda t: t.normalized(t.com_offset, dr.com_offset_xz)),
+            ObsTerm(Field("added_mass", Invariant()), lambda t: t.normalized(t.added_mass, dr.added_mass)),
+            ObsTerm(Field("contacts", Named(PENALISED)), lambda t: t.contact(PENALISED, 0.1)),
+        )
+
+    @property
+    def rear_legs(self) -> tuple[str, ...]:
+        return tuple(leg for leg in self.robot.legs if leg[0] == "R")
+
+    # --- rewards
+
+    def reward_terms(self):
+        lean = self.cfg.upright_lean
+        return {
+            "tracking_lin_vel": lambda: R.tracking_lin_vel(self, lean),
+            "tracking_ang_vel": lambda: R.tracking_ang_vel(self, lean),
+            "upright": lambda: R.upright(self, lean),
+            "lift_up_linear": lambda: R.lift_up_linear(self),
+            "feet_slip": lambda: R.feet_slip(self),
+            "feet_clearance": lambda: R.feet_clearance(self),
+            "collision": lambda: R.collision(self, PENALISED),
+            "torque_limits": lambda: R.torque_limits(self),
+            "rear_air": lambda: R.rear_air(self),
+            "action_rate": lambda: R.action_rate(self),
+            "action_q_diff": lambda: R.action_q_diff(self),
+            "dof_vel": lambda: R.dof_vel(self),
+            "dof_acc": lambda: R.dof_acc(self),
+            "dof_pos_limits": lambda: R.dof_pos_limits(self),
+            "foot_shift": lambda: R.foot_shift(self),
+        }
+
+    # --- commands and their curriculum
+
+    def reset_task(self, ids: np.ndarray) -> None:
+        self.commands.sample(ids, self.heading)
+
+    def pre_reward_update(self) -> None:
+        self.commands.update(self.heading)
+
+    def update_curricula(self, ids: np.ndarray, log: dict) -> None:
+        if self.cfg.eval_mode or self.common_step % self.max_episode_length:
+            return
+        w = self.cfg.rewards.tracking_lin_vel
+        if w > 0 and "tracking_lin_vel" in self.episode_sums:
+            per_step = float(np.mean(self.episode_sums["tracking_lin_vel"][ids] / np.maximum(self.episode_step[ids], 1)))
+            self.commands.promote(per_step / self.dt, w)
+        log["curriculum/v_x_max"] = self.commands.v_x_range[1]
+
+    def mirror_task_state(self, src: np.ndarray, dst: np.ndarray) -> None:
+        self.commands.mirror(src, dst)

@@ -1,0 +1,105 @@
+"""What a legged robot must declare to be used by the tasks."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from skoop.symmetry import JointSymmetry
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A quadruped: its MJCF and the facts the tasks need.
+
+    The MJCF holds the robot alone (tasks add terrain, doors and lights). It
+    must name its free-joint body ``base_body``, its leg joints
+    "<leg>_<kind>" for every leg and joint kind in this order, one position
+    actuator per leg joint in the same order, bodies "<leg>_<link>" for
+    ``links``, a contact sensor "contact_<body>" (data "found force") for the
+    base and every link, and sensors "<leg>_foot_pos", "<leg>_foot_linvel",
+    "<leg>_foot_angvel" (framepos / framelinvel / frameangvel of the foot).
+    """
+
+    name: str
+    mjcf: Path
+    legs: tuple[str, ...] = ("FL", "FR", "RL", "RR")
+    joint_kinds: tuple[str, ...] = ("hip", "thigh", "calf")
+    links: tuple[str, ...] = ("hip", "thigh", "calf", "foot")
+    base_body: str = "base"
+    #: joint angles (rad) by joint kind: the action offset, and the initial sitting pose
+    default_pose: Mapping[str, float] = field(default_factory=dict)
+    sit_pose: Mapping[str, float] = field(default_factory=dict)
+    kp: float = 30.0
+    kd: float = 3.0
+    torque_limit: float = 12.0
+    action_scale: float = 0.25
+    foot_radius: float = 0.019
+    #: joint kinds each reflection negates (see JointSymmetry.from_names)
+    negated: Mapping[str, tuple[str, ...]] = field(default_factory=lambda: {"sagittal": ("hip",), "transversal": ("thigh", "calf")})
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(f"{leg}_{kind}" for leg in self.legs for kind in self.joint_kinds)
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.joint_names)
+
+    @cached_property
+    def symmetry(self) -> JointSymmetry:
+        return JointSymmetry.from_names(self.joint_names, self.negated)
+
+    def pose(self, by_kind: Mapping[str, float]) -> np.ndarray:
+        """Joint angles in joint order from angles per joint kind."""
+        return np.array([by_kind[k] for _ in self.legs for k in self.joint_kinds])
+
+    @property
+    def contact_bodies(self) -> tuple[str, ...]:
+        return (self.base_body,) + tuple(f"{leg}_{link}" for leg in self.legs for link in self.links)
+
+    def spec(self) -> mujoco.MjSpec:
+        """A fresh, editable MjSpec of the robot, checked against this declaration."""
+        if not self.mjcf.is_file():
+            raise FileNotFoundError(f"robot {self.name!r}: no MJCF at {self.mjcf}")
+        spec = mujoco.MjSpec.from_file(str(self.mjcf))
+        model = spec.compile()
+        self.check(model)
+        return spec
+
+    def check(self, model: mujoco.MjModel) -> None:
+        """Raise naming what the model lacks, if it does not match this spec."""
+        problems = []
+        body = model.body(self.base_body) if self.base_body in _names(model, mujoco.mjtObj.mjOBJ_BODY) else None
+        if body is None or model.jnt_type[model.body_jntadr[body.id]] != mujoco.mjtJoint.mjJNT_FREE:
+            problems.append(f"body {self.base_body!r} with a free joint")
+        joints = [n for n in _names(model, mujoco.mjtObj.mjOBJ_JOINT) if n in self.joint_names]
+        if joints != list(self.joint_names):
+            problems.append(f"leg joints {list(self.joint_names)} in this order (found {joints})")
+        acts = _names(model, mujoco.mjtObj.mjOBJ_ACTUATOR)
+        targets = [_names(model, mujoco.mjtObj.mjOBJ_JOINT)[model.actuator_trnid[i, 0]] for i in range(model.nu)]
+        if targets != list(self.joint_names):
+            problems.append(f"one actuator per leg joint in joint order (found actuators {acts} on {targets})")
+        sensors = set(_names(model, mujoco.mjtObj.mjOBJ_SENSOR))
+        wanted = [f"contact_{b}" for b in self.contact_bodies]
+        wanted += [f"{leg}_foot_{q}" for leg in self.legs for q in ("pos", "linvel", "angvel")]
+        missing = [s for s in wanted if s not in sensors]
+        if missing:
+            problems.append(f"sensors {missing}")
+        if problems:
+            raise ValueError(f"robot {self.name!r} ({self.mjcf.name}) needs: " + "; ".join(problems))
+
+
+def _names(model: mujoco.MjModel, kind: mujoco.mjtObj) -> list[str]:
+    count = {
+        mujoco.mjtObj.mjOBJ_BODY: model.nbody,
+        mujoco.mjtObj.mjOBJ_JOINT: model.njnt,
+        mujoco.mjtObj.mjOBJ_ACTUATOR: model.nu,
+        mujoco.mjtObj.mjOBJ_SENSOR: model.nsensor,
+    }[kind]
+    return [mujoco.mj_id2name(model, kind, i) for i in range(count)]

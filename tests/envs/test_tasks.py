@@ -1,0 +1,111 @@
+"""Every task: smoke run, determinism, logging, bad input; the VecEnv adapter."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from skoop.envs import TASKS, RslRlVecEnv, make_task, task_config
+
+ALL = sorted(TASKS)
+
+
+def small(name, **kw):
+    return dataclasses.replace(task_config(name), num_envs=8, **kw)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_200_random_steps(name):
+    task = make_task(name, small(name))
+    rng = np.random.default_rng(0)
+    dims = {k: v.shape[1] for k, v in task.last_obs.items()}
+    assert dims == {"policy": task.policy_layout.dim, "privileged": task.privileged_layout.dim, "koopman": task.frame_layout.dim}
+    resets, logs = 0, []
+    for _ in range(200):
+        obs, rew, done, time_out, log = task.step(rng.uniform(-1, 1, (8, task.nj)))
+        assert all(np.all(np.isfinite(v)) for v in obs.values()) and np.all(np.isfinite(rew))
+        assert rew.shape == done.shape == (8,) and np.all(rew >= 0)
+        resets += done.sum()
+        if log:
+            logs.append(log)
+    assert resets > 0, "random actions must end episodes"
+    assert logs and "episode/length" in logs[0] and any(k.startswith("episode/reward_") for k in logs[0])
+    assert np.all(task.episode_step < task.max_episode_length)
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_same_seed_same_trajectory(name):
+    runs = []
+    for _ in range(2):
+        task = make_task(name, small(name, seed=3))
+        rng = np.random.default_rng(1)
+        out = [task.step(rng.uniform(-0.5, 0.5, (8, task.nj)))[0]["policy"] for _ in range(30)]
+        runs.append(np.stack(out))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    other = make_task(name, small(name, seed=4)).last_obs["privileged"]
+    assert not np.array_equal(other, make_task(name, small(name, seed=3)).last_obs["privileged"])
+
+
+def test_time_outs_come_at_the_episode_length():
+    task = make_task("stand-dance", small("stand-dance"))
+    task.episode_step[:] = task.max_episode_length - 1
+    *_, done, time_out, _ = task.step(np.zeros((8, task.nj)))
+    assert np.all(time_out) and np.all(done) and np.all(task.episode_step == 0)
+
+
+@pytest.mark.parametrize(
+    "actions, match",
+    [(np.full((8, 12), np.nan), "NaN"), (np.zeros((8, 11)), "shape"), (np.zeros((7, 12)), "shape")],
+)
+def test_bad_actions_raise(actions, match):
+    with pytest.raises(ValueError, match=match):
+        make_task("stand-dance", small("stand-dance")).step(actions)
+
+
+def test_unknown_names_raise():
+    with pytest.raises(KeyError, match="stand-dance"):
+        make_task("moonwalk")
+    with pytest.raises(KeyError, match="cyberdog2"):
+        make_task("stand-dance", robot="spot")
+    with pytest.raises(TypeError, match="StandDanceConfig"):
+        make_task("stand-dance", cfg=object())
+
+
+def test_overrides_reach_the_physics():
+    task = make_task("stand-dance", small("stand-dance", friction=0.4, added_mass=0.5, armature=0.002))
+    assert np.all(task.sim.expand("geom_friction")[:, :, 0] == 0.4)
+    base = task.model.body("base").id
+    assert np.allclose(task.sim.expand("body_mass")[:, base], task.model.body_mass[base] + 0.5)
+    assert np.all(task.model.dof_armature[6:] == 0.002)
+
+
+def test_eval_mode_turns_off_noise_and_pushes():
+    task = make_task("stand-dance", small("stand-dance", eval_mode=True))
+    np.testing.assert_array_equal(task.frame(), task.frame())  # no noise: the same state reads the same
+    noisy = make_task("stand-dance", small("stand-dance"))
+    diff = np.abs(noisy.frame() - noisy.frame()).max(axis=0)
+    gravity = noisy.frame_layout.slice("projected_gravity")
+    assert 0 < diff[gravity].max() <= 0.1 and diff[noisy.frame_layout.slice("commands")].max() == 0
+    qv = task.sim.qvel.copy()
+    task.common_step = task.push_interval
+    task._push()
+    np.testing.assert_array_equal(task.sim.qvel, qv)
+    pushed = make_task("stand-dance", small("stand-dance", eval_mode=True, push_velocity=0.3))
+    qv = pushed.sim.qvel.copy()
+    pushed.common_step = pushed.push_interval
+    pushed._push()
+    assert 0 < np.abs(pushed.sim.qvel - qv).max() <= 0.3
+
+
+def test_vec_env_adapter_speaks_rsl_rl():
+    env = RslRlVecEnv(make_task("stand-dance", small("stand-dance")))
+    obs = env.get_observations()
+    assert set(obs.keys()) == {"policy", "privileged", "koopman"} and obs["policy"].dtype == torch.float32
+    env.episode_length_buf = torch.full((8,), 5)
+    assert np.all(env.task.episode_step == 5)
+    obs, rew, done, extras = env.step(torch.zeros(8, 12))
+    assert rew.shape == (8,) and done.dtype == torch.bool and extras["time_outs"].dtype == torch.bool
+    assert env.num_actions == 12 and env.max_episode_length == 1000
+    with pytest.raises(ValueError, match="shape"):
+        env.step(torch.zeros(8, 3))

@@ -1,0 +1,85 @@
+"""The Cyberdog 2 model: what was generated is what ships, the published
+figures are in it, it is mirror-symmetric, and it stands."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from skoop.robots import CYBERDOG2, get_robot
+from skoop.robots import cyberdog2 as c2
+
+
+def model():
+    spec = CYBERDOG2.spec()
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=1, conaffinity=2)
+    return spec.compile()
+
+
+def test_shipped_mjcf_is_the_generated_one():
+    assert CYBERDOG2.mjcf.name == "cyberdog2.xml"
+    assert CYBERDOG2.mjcf.read_text() == c2.mjcf(), "run scripts/generate-robot-mjcf"
+
+
+def test_published_figures():
+    m = model()
+    assert sum(m.body_mass) == pytest.approx(8.76, abs=0.01)  # 4.03 + 4 x (0.354 + 0.482 + 0.116 + 0.06 + 3 x 0.0567)
+    names = [m.joint(i).name for i in range(1, m.njnt)]
+    assert names == list(CYBERDOG2.joint_names)
+    assert [m.actuator(i).name for i in range(m.nu)] == names
+    np.testing.assert_allclose(m.body("FL_hip").pos, [0.164, 0.042, 0])
+    np.testing.assert_allclose(m.body("RR_thigh").pos, [0, -0.094, 0])
+    np.testing.assert_allclose(m.body("FR_calf").pos, [0, 0, -0.12])
+    np.testing.assert_allclose(m.body("RL_foot").pos, [-0.0055, 0, -0.17391])
+    assert m.geom("FL_foot").size[0] == 0.019
+    np.testing.assert_allclose(m.jnt_range[m.joint("FL_thigh").id], [-2.7925, 1.3265])
+    np.testing.assert_allclose(m.jnt_range[m.joint("RR_thigh").id], [-3.1416, 0.9774])
+    np.testing.assert_allclose(m.jnt_range[m.joint("RL_calf").id], [0.5236, 2.5307])
+    np.testing.assert_allclose(m.jnt_range[m.joint("FR_hip").id], [-0.6807, 0.6807])
+    assert np.all(m.dof_armature[6:] == 0.005)
+    assert np.all(m.actuator_gainprm[:, 0] == 30) and np.all(m.actuator_biasprm[:, 2] == -3)
+    np.testing.assert_allclose(m.actuator_forcerange, np.tile([-12, 12], (12, 1)))
+
+
+def test_left_and_right_are_mirror_images():
+    m = model()
+    flip = np.array([1.0, -1.0, 1.0])
+    for left, right in [("FL", "FR"), ("RL", "RR")]:
+        for link in ("hip", "thigh", "calf", "foot"):
+            a, b = m.body(f"{left}_{link}"), m.body(f"{right}_{link}")
+            np.testing.assert_array_equal(a.pos * flip, b.pos)
+            np.testing.assert_array_equal(a.ipos * flip, b.ipos)
+            np.testing.assert_array_equal(a.inertia, b.inertia)
+            assert a.mass == b.mass
+
+
+def test_only_robot_terrain_contacts():
+    m = model()
+    robot = [g for g in range(m.ngeom) if m.geom_bodyid[g] != 0]
+    for i in robot:
+        for j in robot:
+            assert not (m.geom_contype[i] & m.geom_conaffinity[j]), "robot geoms must not collide with each other"
+        assert m.geom_contype[0] & m.geom_conaffinity[i] or m.geom_contype[i] & m.geom_conaffinity[0]
+
+
+def test_it_stands_in_the_default_pose():
+    m = model()
+    d = mujoco.MjData(m)
+    q = CYBERDOG2.pose(CYBERDOG2.default_pose)
+    d.qpos[:7] = [0, 0, 0.27, 1, 0, 0, 0]
+    d.qpos[7:] = q
+    d.ctrl[:] = q
+    for _ in range(400):  # 2 s
+        mujoco.mj_step(m, d)
+    assert 0.22 < d.qpos[2] < 0.28
+    up = np.zeros(9)
+    mujoco.mju_quat2Mat(up, d.qpos[3:7])
+    assert up[8] > 0.99, "the base stays level"
+    assert np.abs(d.qvel).max() < 0.05, "and comes to rest"
+
+
+def test_unknown_robot_and_broken_models():
+    with pytest.raises(KeyError, match="cyberdog2"):
+        get_robot("spot")
+    broken = mujoco.MjSpec.from_string('<mujoco><worldbody><body name="base"><freejoint/><geom size="0.1"/></body></worldbody></mujoco>').compile()
+    with pytest.raises(ValueError, match="leg joints"):
+        CYBERDOG2.check(broken)

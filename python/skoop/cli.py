@@ -31,8 +31,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     if args.suite == "native":
         from skoop.bench import native as suite
-    else:
+    elif args.suite == "nn":
         from skoop.bench import nn as suite
+    else:
+        from skoop.bench import env as suite
     sizes = suite.Sizes.quick() if args.quick else suite.Sizes()
     progress = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     results = suite.run(sizes, seed=args.seed, threads=args.threads, progress=progress)
@@ -44,6 +46,20 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_check_symmetry(args: argparse.Namespace) -> int:
+    """Run the symmetry check on the real environment; exit 1 if it fails."""
+    from skoop.envs.symmetry_check import check_symmetry
+
+    report = check_symmetry(args.task, args.robot, pairs=args.pairs, steps=args.steps, seed=args.seed)
+    print(report.table(args.tol))
+    if report.ok(args.tol):
+        print("the declared symmetry holds")
+        return 0
+    worst = report.worst()
+    print(f"the declared symmetry does NOT hold: look at {worst.group} / {worst.worst} first")
+    return 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="skoop", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -52,18 +68,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_info)
 
     p = sub.add_parser("bench", help="benchmarks against baselines measured in the same run")
-    p.add_argument("suite", choices=["native", "nn"], help="native: the Rust core vs numpy; nn: equivariant vs plain MLPs")
+    p.add_argument(
+        "suite",
+        choices=["native", "nn", "env"],
+        help="native: the Rust core vs numpy; nn: equivariant vs plain MLPs; env: env steps vs raw physics",
+    )
     p.add_argument("--quick", action="store_true", help="small sizes (seconds instead of a minute)")
-    p.add_argument("--threads", type=int, default=0, help="threads (native: default all cores; nn: torch threads, default 1)")
+    p.add_argument("--threads", type=int, default=0, help="threads (native, env: default all cores; nn: torch threads, default 1)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("check-symmetry", help="check a task's declared mirror symmetry on the real simulation")
+    p.add_argument("--task", required=True, help="task name, e.g. stand-dance")
+    p.add_argument("--robot", default="cyberdog2")
+    p.add_argument("--pairs", type=int, default=8, help="mirrored env pairs")
+    p.add_argument("--steps", type=int, default=10)
+    p.add_argument("--tol", type=float, default=1e-5, help="largest error accepted")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_check_symmetry)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except (KeyError, ValueError, TypeError, FileNotFoundError) as e:
+        # bad input (an unknown task, a wrong setting): a clear message, not a traceback
+        message = e.args[0] if isinstance(e, KeyError) and e.args else e
+        print(f"skoop {args.command}: error: {message}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

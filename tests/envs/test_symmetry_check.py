@@ -6,6 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from skoop.envs import TASKS as ALL_TASKS
 from skoop.envs import make_task, task_config
 from skoop.envs.legged import ObsTerm
 from skoop.envs.symmetry_check import check_symmetry
@@ -13,7 +14,7 @@ from skoop.envs.tasks.stand_dance import StandDance
 from skoop.robots import CYBERDOG2
 from skoop.symmetry import Field, Invariant
 
-TASKS = ["stand-dance"]
+TASKS = sorted(ALL_TASKS)
 
 
 def check_cfg(name, pairs=6):

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 from skoop.envs.legged import LeggedConfig, LeggedTask
 from skoop.envs.tasks.stand_dance import StandDance, StandDanceConfig
+from skoop.envs.tasks.walk_slope import WalkSlope, WalkSlopeConfig
 from skoop.envs.vec_env import RslRlVecEnv
 from skoop.robots import get_robot
 
 TASKS: dict[str, tuple[type[LeggedTask], type[LeggedConfig]]] = {
     "stand-dance": (StandDance, StandDanceConfig),
+    "walk-slope": (WalkSlope, WalkSlopeConfig),
 }
 
 

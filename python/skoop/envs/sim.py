@@ -29,6 +29,9 @@ class BatchedSim:
         self.qpos, self.qvel, self.ctrl = (self.batch.bind(f) for f in ("qpos", "qvel", "ctrl"))
         self.sensordata = self.batch.bind("sensordata")
         self.actuator_force = self.batch.bind("actuator_force")
+        # mocap poses are task state (e.g. per-env terrain), kept across resets
+        self.mocap_pos = self.batch.bind("mocap_pos") if model.nmocap else None
+        self.mocap_quat = self.batch.bind("mocap_quat") if model.nmocap else None
         self.batch.reset()
 
     def sensor_slice(self, name: str) -> slice:
@@ -44,12 +47,15 @@ class BatchedSim:
         self.batch.set_const()
 
     def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Reset envs `ids` (sorted) to the given state, clearing their warm start."""
+        """Reset envs `ids` (sorted) to the given state (mocap poses kept), clearing their warm start."""
         if len(ids) == 0:
             return
+        mocap = None if self.mocap_pos is None else (self.mocap_pos[ids].copy(), self.mocap_quat[ids].copy())
         self.batch.reset(ids=ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
         self.qpos[ids] = qpos
         self.qvel[ids] = qvel
+        if mocap is not None:
+            self.mocap_pos[ids], self.mocap_quat[ids] = mocap
         self.batch.forward(ids=ids)
 
     def step(self, controls: np.ndarray) -> None:

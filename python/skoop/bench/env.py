@@ -1,0 +1,70 @@
+"""Environment throughput against the raw physics ceiling, in the same run.
+
+End-to-end env-steps/s of a task with random actions (physics, actuation lag,
+observations, rewards, terminations, resets) against the same scene stepped
+by MuJoCo's batch alone (4 sub-steps, the same threads, random targets).
+Run with ``skoop bench env``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from skoop.bench.common import Result
+from skoop.envs import make_task, task_config
+from skoop.envs.sim import BatchedSim
+
+
+@dataclass(frozen=True)
+class Sizes:
+    task: str = "stand-dance"
+    num_envs: tuple[int, ...] = (256, 1024)
+    steps: int = 200
+
+    @classmethod
+    def quick(cls) -> Sizes:
+        return cls(num_envs=(32,), steps=20)
+
+
+def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
+    results = []
+    for n in sizes.num_envs:
+        progress(f"[bench env] {sizes.task} at {n} envs ...")
+        cfg = dataclasses.replace(task_config(sizes.task), num_envs=n, seed=seed, sim_threads=threads)
+        task = make_task(sizes.task, cfg)
+        rng = np.random.default_rng(seed)
+        actions = rng.uniform(-0.3, 0.3, (sizes.steps, n, task.nj))
+        task.step(actions[0])
+        t0 = time.perf_counter()
+        for a in actions:
+            task.step(a)
+        t_env = (time.perf_counter() - t0) / sizes.steps
+
+        sim = BatchedSim(task.model, n, threads)
+        sim.set_state(np.arange(n), task.sim.qpos.copy(), task.sim.qvel.copy())
+        decimation = task.cfg.control.decimation
+        controls = task.default_q + task.robot.action_scale * actions[:, :, None, :].repeat(decimation, axis=2)
+        sim.batch.step(nstep=decimation)
+        t0 = time.perf_counter()
+        for c in controls:
+            sim.ctrl[:] = c[:, 0]
+            sim.batch.step(nstep=decimation)
+        t_raw = (time.perf_counter() - t0) / sizes.steps
+        fraction = t_raw / t_env
+        results.append(
+            Result(
+                case=f"{sizes.task}, {n} envs, random actions ({task.sim.batch.nthread} threads)",
+                time_s=t_env,
+                baselines_s={"raw physics (mujoco.batch, 4 sub-steps)": t_raw},
+                goal=">= 70 % of the raw physics ceiling",
+                metrics={"env_steps_per_s": n / t_env, "raw_steps_per_s": n / t_raw, "fraction_of_ceiling": fraction},
+                met=fraction >= 0.7,
+                subject="env step",
+            )
+        )
+    return results

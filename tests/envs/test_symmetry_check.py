@@ -64,3 +64,28 @@ def test_the_mirror_of_the_mirror_is_the_original():
     np.testing.assert_allclose(t.sim.qpos[:1], before[0], atol=1e-15)
     np.testing.assert_allclose(t.history[:1], before[1], atol=1e-15)
     np.testing.assert_allclose(t.commands.values[:1], before[2], atol=1e-15)
+
+
+def test_pushing_the_door_is_symmetric():
+    """A door so close that the robot touches it: contact with the door (and
+    its mirror image on the other side) must mirror too."""
+    from skoop.envs.tasks.push_door import DoorConfig, PushDoor
+
+    cfg = check_cfg("push-door", pairs=6)
+    cfg = dataclasses.replace(cfg, door=DoorConfig(ahead=(0.12, 0.16), aside=0.25, aside_spread=0.05))
+    task = PushDoor(cfg, CYBERDOG2)
+    report = check_symmetry("push-door", task=task, steps=10)
+    assert report.ok(1e-6), report.table(1e-6)
+    touching = task.contact_force[:, [task.contact_names.index(b) for b in ("base", "FL_hip", "FR_hip")]].max()
+    door_moved = np.abs(task.hinge_velocity).max()
+    assert touching > 0 or door_moved > 0, "the robot never reached the door: the test checks nothing about it"
+
+
+def test_the_left_door_is_the_mirrored_task():
+    from skoop.envs.tasks.push_door import DoorConfig
+
+    cfg = dataclasses.replace(task_config("push-door"), num_envs=4, door=DoorConfig(side="left"))
+    task = make_task("push-door", cfg)
+    side = task.frame_layout.slice("door_side")
+    assert np.all(task.last_obs["koopman"][:, side] == [0.0, 1.0])
+    assert np.all(task.door_root[:, 1] < 0), "the hinge of the left door is on the robot's right"

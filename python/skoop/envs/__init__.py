@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 from skoop.envs.legged import LeggedConfig, LeggedTask
+from skoop.envs.tasks.push_door import PushDoor, PushDoorConfig
 from skoop.envs.tasks.stand_dance import StandDance, StandDanceConfig
 from skoop.envs.tasks.walk_slope import WalkSlope, WalkSlopeConfig
 from skoop.envs.vec_env import RslRlVecEnv
@@ -15,6 +16,7 @@ from skoop.robots import get_robot
 TASKS: dict[str, tuple[type[LeggedTask], type[LeggedConfig]]] = {
     "stand-dance": (StandDance, StandDanceConfig),
     "walk-slope": (WalkSlope, WalkSlopeConfig),
+    "push-door": (PushDoor, PushDoorConfig),
 }
 
 

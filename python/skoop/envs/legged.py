@@ -529,14 +529,7 @@ class LeggedTask:
         self._apply_physical_parameters()
         self._apply_gains(dst)
         q_src, v_src = self.sim.qpos[src].copy(), self.sim.qvel[src].copy()
-        qpos, qvel = q_src.copy(), v_src.copy()
-        qpos[:, :3] = self.mirror_world_points(qpos[:, :3])
-        qpos[:, 3:7] = rot.mirror_quat_sagittal(qpos[:, 3:7])
-        qpos[:, 7 : 7 + self.nj] = qpos[:, 7 : 7 + self.nj][:, jp] * js
-        qvel[:, :3] = qvel[:, :3] * np.array([1.0, -1.0, 1.0])
-        qvel[:, 3:6] = qvel[:, 3:6] * np.array([-1.0, 1.0, -1.0])
-        qvel[:, 6 : 6 + self.nj] = qvel[:, 6 : 6 + self.nj][:, jp] * js
-        self.mirror_extra_state(qpos, qvel)
+        qpos, qvel = self.mirrored_state(q_src, v_src)
         # both halves restart from the same solver state (a cold warm start) and current sensors
         self.sim.set_state(src, q_src, v_src)
         self.sim.set_state(dst, qpos, qvel)
@@ -552,12 +545,26 @@ class LeggedTask:
         rep = self.frame_layout.rep(C2)
         self.history[dst] = rep.act(1, self.history[src])
 
+    def mirrored_state(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The sagittal mirror of simulation states (rows of qpos, qvel)."""
+        jp, js, nj = self.joint_perm, self.joint_signs, self.nj
+        qpos, qvel = qpos.copy(), qvel.copy()
+        qpos[:, :3] = self.mirror_world_points(qpos[:, :3])
+        qpos[:, 3:7] = rot.mirror_quat_sagittal(qpos[:, 3:7])
+        qpos[:, 7 : 7 + nj] = qpos[:, 7 : 7 + nj][:, jp] * js
+        qvel[:, :3] = qvel[:, :3] * np.array([1.0, -1.0, 1.0])
+        qvel[:, 3:6] = qvel[:, 3:6] * np.array([-1.0, 1.0, -1.0])  # axial, in the body frame
+        qvel[:, 6 : 6 + nj] = qvel[:, 6 : 6 + nj][:, jp] * js
+        self.mirror_extra_state(qpos, qvel)
+        return qpos, qvel
+
     def mirror_world_points(self, p: np.ndarray) -> np.ndarray:
         """World points mirrored through the env's x-z plane (y -> -y about the origin)."""
         return p * np.array([1.0, -1.0, 1.0])
 
     def mirror_extra_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Mirror the state of task objects (beyond the robot) in these rows."""
+        """Mirror, in place, the state of task objects beyond the robot (none
+        by default; a door's hinge angle is its own mirror)."""
 
 
 def add_floor(spec: mujoco.MjSpec, friction: float = 1.0) -> None:

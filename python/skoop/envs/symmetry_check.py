@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skoop.envs import make_task, rotations, task_config
+from skoop.envs import make_task, task_config
 from skoop.envs.legged import LeggedTask
 from skoop.symmetry import C2, ObservationLayout
 
@@ -70,21 +70,22 @@ def _worst_field(layout: ObservationLayout, err: np.ndarray) -> tuple[float, str
 
 def _state_errors(task: LeggedTask, src: np.ndarray, dst: np.ndarray) -> tuple[float, str]:
     q, v = task.sim.qpos, task.sim.qvel
-    jp, js, nj = task.joint_perm, task.joint_signs, task.nj
+    want_q, want_v = task.mirrored_state(q[src], v[src])
+    nj = task.nj
+    # q and -q are the same rotation
+    quat_err = np.minimum(np.abs(want_q[:, 3:7] - q[dst, 3:7]), np.abs(want_q[:, 3:7] + q[dst, 3:7]))
     parts = {
-        "base position": np.abs(task.mirror_world_points(q[src, :3]) - q[dst, :3]),
-        # q and -q are the same rotation
-        "base orientation": np.minimum(
-            np.abs(rotations.mirror_quat_sagittal(q[src, 3:7]) - q[dst, 3:7]),
-            np.abs(rotations.mirror_quat_sagittal(q[src, 3:7]) + q[dst, 3:7]),
-        ),
-        "joint positions": np.abs(q[src, 7 : 7 + nj][:, jp] * js - q[dst, 7 : 7 + nj]),
-        "base linear velocity": np.abs(v[src, :3] * [1, -1, 1] - v[dst, :3]),
-        "base angular velocity": np.abs(v[src, 3:6] * [-1, 1, -1] - v[dst, 3:6]),
-        "joint velocities": np.abs(v[src, 6 : 6 + nj][:, jp] * js - v[dst, 6 : 6 + nj]),
+        "base position": np.abs(want_q[:, :3] - q[dst, :3]),
+        "base orientation": quat_err,
+        "joint positions": np.abs(want_q[:, 7 : 7 + nj] - q[dst, 7 : 7 + nj]),
+        "task objects (qpos)": np.abs(want_q[:, 7 + nj :] - q[dst, 7 + nj :]),
+        "base linear velocity": np.abs(want_v[:, :3] - v[dst, :3]),
+        "base angular velocity": np.abs(want_v[:, 3:6] - v[dst, 3:6]),
+        "joint velocities": np.abs(want_v[:, 6 : 6 + nj] - v[dst, 6 : 6 + nj]),
+        "task objects (qvel)": np.abs(want_v[:, 6 + nj :] - v[dst, 6 + nj :]),
     }
-    name = max(parts, key=lambda k: parts[k].max())
-    return float(parts[name].max()), name
+    name = max(parts, key=lambda k: parts[k].max(initial=0.0))
+    return float(parts[name].max(initial=0.0)), name
 
 
 def check_symmetry(task_name: str, robot: str = "cyberdog2", pairs: int = 8, steps: int = 5, seed: int = 0, task: LeggedTask | None = None) -> SymmetryReport:

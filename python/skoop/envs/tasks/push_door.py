@@ -1,0 +1,274 @@
+"""Push door: stand up on the rear legs and push open a hinged door ahead
+(TASKS.md "Push door"). No velocity commands.
+
+The door (0.9 x 0.05 x 2.8 m panel, hinge about z limited to [0, pi/2]) hangs
+from a frame on a mocap body, so its side and placement are per-env state:
+the right-opening door of training (hinge on the robot's left, +y) and its
+exact y-mirror (``side="left"``, the mirrored task) are the same model, and
+the symmetry check can pair one with the other.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import mujoco
+import numpy as np
+
+from skoop.envs import rewards as R
+from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm, RewardCurriculumConfig, add_floor
+from skoop.robots.cyberdog2 import box_inertia
+from skoop.symmetry import Axial, Custom, Field, Invariant, Joints, Named, Polar
+
+PANEL = (0.9, 0.05, 2.8)  # m
+HINGE_IN_FRAME = (0.025, 0.03, 0.0)  # hinge position in the frame
+PANEL_IN_HINGE = (0.45, -0.025, 0.0)  # panel centre from the hinge
+ROOT_HEIGHT = 1.42
+POST = (0.05, 0.06, 2.84)  # frame posts, at the hinge and 0.97 m along
+#: frame orientations (w, x, y, z): the right door spans -y from its hinge; the
+#: left one is its mirror image (180 deg about (1, 1, 0)/sqrt 2, the box being symmetric)
+FRAME_QUAT = {"right": (0.70710678, 0.0, 0.0, -0.70710678), "left": (0.0, 0.70710678, 0.70710678, 0.0)}
+PENALISED = ("base", "FR_thigh", "FL_thigh", "FR_calf", "FL_calf", "RL_calf", "RR_calf", "RL_thigh", "RR_thigh")
+
+
+@dataclass
+class PushDoorRewards:
+    only_move_forward: float = 3.0
+    face_forward: float = -0.1
+    not_too_upright: float = -0.4
+    upright: float = 1.0
+    lift_up_linear: float = 0.5
+    feet_slip: float = -0.4
+    feet_clearance: float = -300.0
+    collision: float = -2.0
+    torque_limits: float = -0.01
+    rear_air: float = -0.5
+    action_rate: float = -0.03
+    action_q_diff: float = -1.0
+    dof_vel: float = -1e-4
+    dof_acc: float = -2.5e-7
+    dof_pos_limits: float = -10.0
+    foot_shift: float = -50.0
+
+
+@dataclass
+class DoorConfig:
+    side: Literal["right", "left"] = "right"  # training uses the right-opening door only
+    density: tuple[float, float] = (200.0, 250.0)  # kg/m^3
+    hinge_friction: tuple[float, float] = (0.005, 0.02)
+    hinge_damping: tuple[float, float] = (0.01, 0.05)
+    initial_angle: tuple[float, float] = (0.0, 0.2)
+    ahead: tuple[float, float] = (0.4, 0.6)  # hinge frame x from the robot's spawn point
+    aside: float = 0.45  # and |y|, +- aside_spread
+    aside_spread: float = 0.2
+    feature_noise: float = 0.02  # on the door corner and normal given to the policy
+
+
+@dataclass
+class PushDoorConfig(LeggedConfig):
+    history: int = 5
+    rewards: PushDoorRewards = field(default_factory=PushDoorRewards)
+    reward_curriculum: RewardCurriculumConfig = field(default_factory=lambda: RewardCurriculumConfig(initial=0.4))
+    door: DoorConfig = field(default_factory=DoorConfig)
+    upright_lean: float = 0.2
+    move_after_steps: int = 80  # forward progress counts, and front feet may not touch, after this
+
+
+class PushDoor(LeggedTask):
+    cfg: PushDoorConfig
+
+    # --- scene
+
+    def build_scene(self, spec: mujoco.MjSpec) -> None:
+        add_floor(spec)
+        frame = spec.worldbody.add_body(name="door_frame", mocap=True, pos=[0.5, 0.45, ROOT_HEIGHT])
+        for i, y in enumerate((0.0, 0.97)):
+            frame.add_geom(name=f"door_post_{i}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[p / 2 for p in POST], pos=[y, 0.0, 0.0], contype=1, conaffinity=2)
+        mass = 225.0 * PANEL[0] * PANEL[1] * PANEL[2]  # nominal; randomised per env at creation
+        # explicit inertia: the robot's MJCF compiles with inertiafromgeom="false"
+        panel = frame.add_body(
+            name="door_panel",
+            pos=list(HINGE_IN_FRAME),
+            mass=mass,
+            ipos=list(PANEL_IN_HINGE),
+            inertia=list(box_inertia(mass, *PANEL)),
+            explicitinertial=True,
+        )
+        panel.add_joint(name="door_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], range=[0, np.pi / 2])
+        panel.add_geom(name="door_panel", type=mujoco.mjtGeom.mjGEOM_BOX, size=[p / 2 for p in PANEL], pos=list(PANEL_IN_HINGE), contype=1, conaffinity=2, rgba=[0.6, 0.4, 0.25, 1])
+
+    def _index_model(self) -> None:
+        super()._index_model()
+        m = self.model
+        self.panel_id = m.body("door_panel").id
+        self.hinge_qpos = m.jnt_qposadr[m.joint("door_hinge").id]
+        self.hinge_dof = m.jnt_dofadr[m.joint("door_hinge").id]
+
+    def _allocate(self) -> None:
+        super()._allocate()
+        n = self.num_envs
+        self.side_left = np.full(n, self.cfg.door.side == "left")
+        self.door_root = np.zeros((n, 3))
+        self.door_corner = np.zeros((n, 3))
+        self.door_normal = np.zeros((n, 3))
+        self.spawn_x = np.zeros(n)
+        self.successes: list[bool] = []
+
+    def _randomize_at_creation(self) -> None:
+        super()._randomize_at_creation()
+        d, n = self.cfg.door, self.num_envs
+        on = self.cfg.randomization.enabled
+        draw = lambda lo_hi: self.rng.uniform(*lo_hi, n) if on else np.full(n, sum(lo_hi) / 2)  # noqa: E731
+        self.door_density = draw(d.density)
+        self.hinge_friction = draw(d.hinge_friction)
+        self.hinge_damping = draw(d.hinge_damping)
+        self._apply_door_parameters()
+
+    def _apply_physical_parameters(self) -> None:
+        super()._apply_physical_parameters()
+        if hasattr(self, "door_density"):
+            self._apply_door_parameters()
+
+    def _apply_door_parameters(self) -> None:
+        sim, (a, b, c) = self.sim, PANEL
+        mass = self.door_density * a * b * c
+        sim.expand("body_mass")[:, self.panel_id] = mass
+        sim.expand("body_inertia")[:, self.panel_id] = np.stack(box_inertia(mass, a, b, c), axis=1)
+        sim.expand("dof_frictionloss")[:, self.hinge_dof] = self.hinge_friction
+        sim.expand("dof_damping")[:, self.hinge_dof] = self.hinge_damping
+        sim.set_const()
+
+    # --- reset: door placement, hinge angle, the door features the policy gets
+
+    def place_robot(self, ids: np.ndarray, qpos: np.ndarray) -> None:
+        d, k = self.cfg.door, len(ids)
+        sign = np.where(self.side_left[ids], -1.0, 1.0)  # the hinge sits at +y for the right door
+        x = self.rng.uniform(*d.ahead, k)
+        y = sign * (d.aside + self.rng.uniform(-d.aside_spread, d.aside_spread, k))
+        self.door_root[ids] = np.column_stack([x, y, np.full(k, ROOT_HEIGHT)])
+        theta = self.rng.uniform(*d.initial_angle, k)
+        qpos[:, self.hinge_qpos] = theta
+        self._place_door(ids)
+        noise = lambda: self.rng.uniform(-d.feature_noise, d.feature_noise, (k, 2))  # noqa: E731
+        corner = self.door_root[ids, :2] + np.column_stack([np.full(k, 0.03), -sign * 0.025])
+        corner += np.column_stack([-0.05 * np.cos(theta), -sign * 0.05 * np.sin(theta)]) + noise()
+        normal = np.column_stack([-np.cos(theta), -sign * np.sin(theta)]) + noise()
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        self.door_corner[ids] = np.column_stack([corner, np.zeros(k)])
+        self.door_normal[ids] = np.column_stack([normal, np.zeros(k)])
+        self.spawn_x[ids] = qpos[:, 0]
+
+    def _place_door(self, ids: np.ndarray) -> None:
+        self.sim.mocap_pos[ids, 0] = self.door_root[ids]
+        self.sim.mocap_quat[ids, 0] = np.where(self.side_left[ids, None], FRAME_QUAT["left"], FRAME_QUAT["right"])
+
+    def reset_task(self, ids: np.ndarray) -> None:
+        self.gait_index[ids] = self.rng.uniform(0.0, 1.0, len(ids))  # the phase is re-drawn each episode
+
+    @property
+    def hinge_angle(self) -> np.ndarray:
+        return self.sim.qpos[:, self.hinge_qpos]
+
+    @property
+    def hinge_velocity(self) -> np.ndarray:
+        return self.sim.qvel[:, self.hinge_dof]
+
+    # --- observations
+
+    def phase_pair(self) -> np.ndarray:
+        """[2p, -2p] with p the phase folded to [-0.5, 0.5]: mirroring shifts the
+        phase by half a cycle, which swaps the two entries."""
+        phi = self.gait_index
+        p = np.where(phi <= 0.5, phi, 0.5 - phi)
+        return np.column_stack([2 * p, -2 * p])
+
+    def frame_terms(self) -> tuple[ObsTerm, ...]:
+        joints = Joints(self.robot.symmetry)
+        swap = Custom({"sagittal": ((1, 0), (1.0, 1.0))})
+        return (
+            ObsTerm(Field("projected_gravity", Polar()), lambda t: t.projected_gravity, noise=0.05),
+            ObsTerm(Field("projected_forward", Polar()), lambda t: t.projected_forward, noise=0.05),
+            ObsTerm(Field("joint_pos", joints), lambda t: t.joint_pos - t.default_q, noise=0.01),
+            ObsTerm(Field("last_action", joints), lambda t: t.actions),
+            ObsTerm(Field("phase", swap), lambda t: t.phase_pair()),
+            ObsTerm(Field("base_position", Polar()), lambda t: t.base_pos, noise=0.05),
+            ObsTerm(Field("door_corner", Polar()), lambda t: t.door_corner),
+            ObsTerm(Field("door_normal", Polar()), lambda t: t.door_normal),
+            ObsTerm(Field("door_side", Named(("right", "left"))), lambda t: np.column_stack([~t.side_left, t.side_left])),
+        )
+
+    def privileged_terms(self) -> tuple[ObsTerm, ...]:
+        dr, d = self.cfg.randomization, self.cfg.door
+        return (
+            ObsTerm(Field("base_lin_vel", Polar(), 2.0), lambda t: t.base_lin_vel),
+            ObsTerm(Field("base_ang_vel", Axial(), 0.25), lambda t: t.base_ang_vel),
+            ObsTerm(Field("friction", Invariant()), lambda t: t.normalized(t.friction, dr.friction)),
+            ObsTerm(Field("restitution", Invariant()), lambda t: t.normalized(t.restitution, dr.restitution)),
+            ObsTerm(Field("joint_friction", Joints(self.robot.symmetry, signed=False)), lambda t: t.normalized(t.joint_friction, dr.joint_friction)),
+            ObsTerm(Field("com_offset", Polar()), lambda t: t.normalized(t.com_offset, dr.com_offset_xz)),
+            ObsTerm(Field("added_mass", Invariant()), lambda t: t.normalized(t.added_mass, dr.added_mass)),
+            ObsTerm(Field("contacts", Named(PENALISED)), lambda t: t.contact(PENALISED, 0.1)),
+            ObsTerm(Field("hinge_friction", Invariant()), lambda t: t.normalized(t.hinge_friction, d.hinge_friction)),
+            ObsTerm(Field("hinge_velocity", Invariant()), lambda t: t.hinge_velocity),
+        )
+
+    # --- rewards and terminations
+
+    def reward_terms(self):
+        lean, after = self.cfg.upright_lean, self.cfg.move_after_steps
+        return {
+            "only_move_forward": lambda: np.exp(-np.sum((self.base_lin_vel_world - [0.5, 0.0, 0.0]) ** 2, axis=1) / 0.05)
+            * (self.base_pos[:, 2] > 0.35)
+            * (self.episode_step > after),
+            "face_forward": lambda: 1.0 - np.cos(self.heading),
+            "not_too_upright": lambda: np.arccos(np.clip(self.body_x[:, 2], -1.0, 1.0)) < 0.05,
+            "upright": lambda: R.upright(self, lean),
+            "lift_up_linear": lambda: R.lift_up_linear(self, relative_to_feet=False),
+            "feet_slip": lambda: R.feet_slip(self),
+            "feet_clearance": self._feet_clearance,
+            "collision": lambda: R.collision(self, PENALISED),
+            "torque_limits": lambda: R.torque_limits(self),
+            "rear_air": lambda: R.rear_air(self),
+            "action_rate": lambda: R.action_rate(self),
+            "action_q_diff": lambda: R.action_q_diff(self),
+            "dof_vel": lambda: R.dof_vel(self),
+            "dof_acc": lambda: R.dof_acc(self),
+            "dof_pos_limits": lambda: R.dof_pos_limits(self),
+            "foot_shift": lambda: R.foot_shift(self),
+        }
+
+    def _feet_clearance(self) -> np.ndarray:
+        """Rear feet lift by turns: targets 0.05 clip([sin 2 pi phi, -sin 2 pi phi], 0) + 0.02."""
+        s = np.sin(2 * np.pi * self.gait_index)
+        target = 0.05 * np.clip(np.column_stack([s, -s]), 0.0, None) + 0.02
+        rear = [self.robot.legs.index(leg) for leg in ("RL", "RR")]
+        return np.sum((target - self.foot_height[:, rear]) ** 2, axis=1) * (self.episode_step > self.cfg.allow_contact_steps)
+
+    def termination_bodies(self) -> tuple[str, ...]:
+        return PENALISED
+
+    def extra_terminations(self) -> np.ndarray:
+        front = [self.robot.legs.index(leg) for leg in self.robot.legs if leg[0] == "F"]
+        return (self.foot_pos[:, front, 2] < 0.02).any(axis=1) & (self.episode_step > self.cfg.move_after_steps)
+
+    # --- success, at the end of an episode (TASKS.md)
+
+    def update_curricula(self, ids: np.ndarray, log: dict) -> None:
+        travel = self.base_pos[ids, 0] - self.spawn_x[ids]
+        angle = self.hinge_angle[ids]
+        success = (((travel > 2.0) & (angle > np.pi / 3)) | (angle > np.pi / 2 - 0.1)) & (self.episode_step[ids] > 150)
+        log["episode/success"] = float(np.mean(success))
+        log["episode/door_angle"] = float(np.mean(angle))
+
+    # --- mirroring
+
+    def mirror_task_state(self, src: np.ndarray, dst: np.ndarray) -> None:
+        flip = np.array([1.0, -1.0, 1.0])
+        self.side_left[dst] = ~self.side_left[src]
+        for name in ("door_root", "door_corner", "door_normal"):
+            getattr(self, name)[dst] = getattr(self, name)[src] * flip
+        for name in ("door_density", "hinge_friction", "hinge_damping", "spawn_x"):
+            getattr(self, name)[dst] = getattr(self, name)[src]
+        self._apply_door_parameters()
+        self._place_door(np.concatenate([src, dst]))

@@ -48,3 +48,36 @@ def test_console_script_is_on_path():
 def test_module_entry_point():
     done = subprocess.run([sys.executable, "-m", "skoop.cli", "info"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+
+
+TINY = ["ppo.num_steps_per_env=8", "ppo.num_mini_batches=2", "ppo.num_learning_epochs=1", "model.hidden_dims=16,16",
+        "koopman.hidden_dims=16,16", "koopman.batch_size=32", "koopman.minibatches_per_iteration=2", "koopman.replay_capacity=800"]
+
+
+def test_train_then_export(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert cli.main(["train", "--iterations", "2", "--num-envs", "8", "--run-dir", str(run), *TINY]) == 0
+    out = capsys.readouterr().out
+    assert "[it     2/2]" in out and "ETA" in out
+    assert cli.main(["export", str(run)]) == 0
+    assert (run / "exported" / "policy.onnx").is_file() and (run / "exported" / "policy.json").is_file()
+
+
+def test_a_paper_preset_applies_before_overrides(tmp_path):
+    from pathlib import Path
+
+    import yaml
+
+    preset = Path(__file__).resolve().parents[1] / "configs" / "paper" / "stand-dance.yaml"
+    run = tmp_path / "run"
+    assert cli.main(["train", "--config", str(preset), "--run-dir", str(run), "--iterations", "1", "num_envs=8", *TINY]) == 0
+    resolved = yaml.safe_load((run / "config.yaml").read_text())
+    assert resolved["num_envs"] == 8 and resolved["iterations"] == 1  # command line wins
+    assert resolved["env"]["reward_curriculum"]["initial"] == 0.6 and resolved["save_interval"] == 300  # from the preset
+
+
+def test_train_rejects_bad_input_clearly(capsys):
+    assert cli.main(["train", "--task", "moonwalk"]) == 2
+    assert "unknown task 'moonwalk'" in capsys.readouterr().err
+    assert cli.main(["train", "ppo.learnig_rate=1"]) == 2
+    assert "learning_rate" in capsys.readouterr().err

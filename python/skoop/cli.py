@@ -33,8 +33,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from skoop.bench import native as suite
     elif args.suite == "nn":
         from skoop.bench import nn as suite
-    else:
+    elif args.suite == "env":
         from skoop.bench import env as suite
+    else:
+        from skoop.bench import train as suite
     sizes = suite.Sizes.quick() if args.quick else suite.Sizes()
     progress = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     results = suite.run(sizes, seed=args.seed, threads=args.threads, progress=progress)
@@ -60,6 +62,49 @@ def cmd_check_symmetry(args: argparse.Namespace) -> int:
     return 1
 
 
+def cmd_train(args: argparse.Namespace) -> int:
+    """Train a variant on a task (or resume a run)."""
+    from pathlib import Path
+
+    from skoop.rl.config import apply_overrides, default_config
+    from skoop.rl.train import load_config, train
+
+    if args.resume and args.config:
+        raise ValueError("--config applies to new runs; a resumed run keeps its own config.yaml")
+    if args.resume:
+        run_dir = Path(args.resume)
+        cfg = load_config(run_dir)
+        for flag, key in (("iterations", "iterations"), ("device", "device")):
+            if getattr(args, flag) is not None:
+                setattr(cfg, key, getattr(args, flag))
+        apply_overrides(cfg, args.overrides)
+        return train(cfg, resume=run_dir)
+    cfg = default_config(args.task, args.algo)
+    if args.config:
+        import yaml
+
+        from skoop.rl.config import flatten
+
+        preset = yaml.safe_load(Path(args.config).read_text()) or {}
+        apply_overrides(cfg, flatten(preset))
+    for flag in ("num_envs", "iterations", "seed", "device", "run_dir"):
+        if getattr(args, flag) is not None:
+            setattr(cfg, flag, getattr(args, flag))
+    apply_overrides(cfg, args.overrides)
+    return train(cfg)
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Write the run's actor as ONNX plus a JSON of its input layout and action scaling."""
+    from pathlib import Path
+
+    from skoop.rl.export import export
+
+    onnx_path, json_path = export(Path(args.run_dir), Path(args.out) if args.out else None)
+    print(f"wrote {onnx_path} and {json_path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="skoop", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -70,14 +115,33 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks against baselines measured in the same run")
     p.add_argument(
         "suite",
-        choices=["native", "nn", "env"],
-        help="native: the Rust core vs numpy; nn: equivariant vs plain MLPs; env: env steps vs raw physics",
+        choices=["native", "nn", "env", "train"],
+        help="native: the Rust core vs numpy; nn: equivariant vs plain MLPs; env: env steps vs raw physics;"
+        " train: seconds per iteration of ppo, ppo-eqic, skoop",
     )
     p.add_argument("--quick", action="store_true", help="small sizes (seconds instead of a minute)")
     p.add_argument("--threads", type=int, default=0, help="threads (native, env: default all cores; nn: torch threads, default 1)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser("train", help="train a variant on a task (small CPU defaults; configs/ for paper scale)")
+    p.add_argument("--task", default="stand-dance", help="stand-dance, walk-slope or push-door")
+    p.add_argument("--algo", default="skoop", help="ppo, ppo-eqic, skoop-nosym-nopred, skoop-nosym, skoop-nopred, skoop")
+    p.add_argument("--num-envs", type=int, dest="num_envs")
+    p.add_argument("--iterations", type=int, help="total learning iterations of the run (also when resuming)")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--device", help="cpu or cuda: the policy and learner; physics stays on CPU threads")
+    p.add_argument("--run-dir", dest="run_dir", help="default: runs/<task>/<algo>/<time>")
+    p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its latest checkpoint")
+    p.add_argument("--config", metavar="YAML", help="a preset from configs/ (its settings apply before key=value overrides)")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="any setting, e.g. ppo.learning_rate=3e-4 env.randomization.enabled=false")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("export", help="the trained actor as ONNX (plain layers, mean action) plus its I/O description")
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--out", help="output directory (default RUN_DIR/exported)")
+    p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("check-symmetry", help="check a task's declared mirror symmetry on the real simulation")
     p.add_argument("--task", required=True, help="task name, e.g. stand-dance")

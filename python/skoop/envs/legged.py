@@ -57,7 +57,9 @@ class RandomizationConfig:
 @dataclass
 class RewardCurriculumConfig:
     """Negative weights start at `initial` x final and grow by `step` x final
-    when the mean per-step reward of resetting envs exceeds `threshold`."""
+    when the mean (clipped) episode reward of the envs resetting on a check
+    step exceeds `threshold`. The reference compares the episode sum; TASKS.md
+    says "per step", which with weights multiplied by dt could never reach 0.2."""
 
     enabled: bool = True
     initial: float = 0.6
@@ -459,12 +461,14 @@ class LeggedTask:
             steps = np.maximum(self.episode_step[ids], 1)
             for name, sums in self.episode_sums.items():
                 log[f"episode/reward_{name}"] = float(np.mean(sums[ids] / steps / self.dt))
-            per_step = float(np.mean(self.episode_reward[ids] / steps))
-            log["episode/reward_per_step"] = per_step
+            episode_reward = float(np.mean(self.episode_reward[ids]))
+            log["episode/reward_per_step"] = float(np.mean(self.episode_reward[ids] / steps))
+            log["episode/reward"] = episode_reward
             log["episode/length"] = float(np.mean(self.episode_step[ids]))
             self.update_curricula(ids, log)
-            if self._curriculum_on and self.common_step % self.cfg.reward_curriculum.every_steps == 0 and per_step > self.cfg.reward_curriculum.threshold:
-                self.curriculum_scale = min(1.0, self.curriculum_scale + self.cfg.reward_curriculum.step)
+            rc = self.cfg.reward_curriculum
+            if self._curriculum_on and self.common_step % rc.every_steps == 0 and episode_reward > rc.threshold:
+                self.curriculum_scale = min(1.0, self.curriculum_scale + rc.step)
             log["curriculum/negative_reward_scale"] = self.curriculum_scale
         self.reset(ids)
         return log
@@ -557,6 +561,17 @@ class LeggedTask:
         qvel[:, 6 : 6 + nj] = qvel[:, 6 : 6 + nj][:, jp] * js
         self.mirror_extra_state(qpos, qvel)
         return qpos, qvel
+
+    # ------------------------------------------------------------------ checkpoints
+
+    def training_state(self) -> dict:
+        """What training has changed in the task (curricula, counters); episodes
+        themselves restart on resume."""
+        return {"common_step": self.common_step, "curriculum_scale": self.curriculum_scale}
+
+    def load_training_state(self, state: dict) -> None:
+        self.common_step = int(state["common_step"])
+        self.curriculum_scale = float(state["curriculum_scale"])
 
     def mirror_world_points(self, p: np.ndarray) -> np.ndarray:
         """World points mirrored through the env's x-z plane (y -> -y about the origin)."""

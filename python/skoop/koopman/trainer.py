@@ -126,13 +126,16 @@ class KoopmanTrainer:
 
     # --- checkpoints
 
-    def state_dict(self) -> dict[str, Any]:
+    def state_dict(self, include_replay: bool | None = None) -> dict[str, Any]:
+        """Everything to resume training; the replay when `include_replay`
+        (default: the config's save_replay)."""
+        include_replay = self.cfg.save_replay if include_replay is None else include_replay
         return {
             "format": STATE_FORMAT,
             "model": self.model.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "normalizer": self.normalizer.state_dict(),
-            "replay": self.replay.state_dict() if self.cfg.save_replay else None,
+            "replay": self.replay.state_dict() if include_replay else None,
             "rng": self.rng.bit_generator.state,
             "updates": self.updates,
         }

@@ -130,3 +130,10 @@ class StandDance(LeggedTask):
 
     def mirror_task_state(self, src: np.ndarray, dst: np.ndarray) -> None:
         self.commands.mirror(src, dst)
+
+    def training_state(self) -> dict:
+        return super().training_state() | {"v_x_range": list(self.commands.v_x_range), "v_y_range": list(self.commands.v_y_range)}
+
+    def load_training_state(self, state: dict) -> None:
+        super().load_training_state(state)
+        self.commands.v_x_range, self.commands.v_y_range = list(state["v_x_range"]), list(state["v_y_range"])

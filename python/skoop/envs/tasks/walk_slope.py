@@ -123,3 +123,12 @@ class WalkSlope(StandDance):
         self.on_ramp[dst], self.level[dst] = self.on_ramp[src], self.level[src]
         self.spawn_xy[dst] = self.spawn_xy[src] * np.array([1.0, -1.0])
         self._place_ramps(dst)
+
+    def training_state(self) -> dict:
+        return super().training_state() | {"level": self.level.copy()}
+
+    def load_training_state(self, state: dict) -> None:
+        super().load_training_state(state)
+        if len(state["level"]) != self.num_envs:
+            raise ValueError(f"saved terrain levels are for {len(state['level'])} envs, not {self.num_envs}")
+        self.level[:] = state["level"]

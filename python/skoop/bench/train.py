@@ -1,0 +1,107 @@
+"""Seconds per training iteration of ppo, ppo-eqic and skoop, same envs, steps
+and widths, measured one after another in the same run; and ppo's rollout
+throughput against the raw physics ceiling. Run with ``skoop bench train``.
+
+The paper's ratios on an A100 with Isaac Gym: ppo-eqic 1.135x ppo, skoop 1.34x.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from skoop.bench.common import Result
+from skoop.envs.sim import BatchedSim
+from skoop.rl.config import apply_overrides, default_config
+from skoop.rl.train import build
+
+
+@dataclass(frozen=True)
+class Sizes:
+    task: str = "stand-dance"
+    num_envs: int = 256
+    iterations: int = 6  # timed, after one untimed
+    algos: tuple[str, ...] = ("ppo", "ppo-eqic", "skoop")
+
+    @classmethod
+    def quick(cls) -> Sizes:
+        return cls(num_envs=16, iterations=2)
+
+
+def _seconds_per_iteration(task: str, algo: str, num_envs: int, iterations: int, threads: int, overrides: list[str]) -> tuple[float, float]:
+    """(seconds per iteration, rollout env-steps per second)."""
+    cfg = apply_overrides(default_config(task, algo), [f"num_envs={num_envs}", f"torch_threads={threads or 1}", *overrides])
+    with tempfile.TemporaryDirectory() as d, contextlib.redirect_stdout(io.StringIO()):
+        runner = build(cfg, Path(d))
+        runner.total_iterations = iterations + 1
+        runner.warm_up()
+        times: list[tuple[float, float]] = []
+        runner.iteration_callbacks.append(lambda r, it, *_: times.append((time.perf_counter(), r.logger.tot_time)))
+        start = time.perf_counter()
+        collect: list[float] = []
+        real_log = runner.logger.log
+        runner.logger.log = lambda **kw: (collect.append(kw["collect_time"]), real_log(**kw))[1]
+        runner.learn(iterations + 1)
+    ends = [start] + [t for t, _ in times]
+    per_it = float(np.median(np.diff(ends)[1:]))  # the first iteration is untimed
+    steps = cfg.ppo.num_steps_per_env * num_envs / float(np.median(collect[1:]))
+    return per_it, steps
+
+
+def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
+    overrides = [f"seed={seed}"] + (["model.hidden_dims=32,32", "koopman.hidden_dims=32,32", "koopman.batch_size=64", "koopman.replay_capacity=2000"] if sizes.num_envs < 64 else [])
+    per_it, rollout = {}, {}
+    for algo in sizes.algos:
+        progress(f"[bench train] {algo} on {sizes.task}, {sizes.num_envs} envs ...")
+        per_it[algo], rollout[algo] = _seconds_per_iteration(sizes.task, algo, sizes.num_envs, sizes.iterations, threads, overrides)
+    results = []
+    goals = {"ppo-eqic": 1.05, "skoop": 1.10}
+    for algo in sizes.algos:
+        if algo == "ppo":
+            continue
+        ratio = per_it[algo] / per_it["ppo"]
+        results.append(
+            Result(
+                case=f"{algo} vs ppo: seconds per iteration, {sizes.task}, {sizes.num_envs} envs x 24 steps",
+                time_s=per_it[algo],
+                baselines_s={"ppo": per_it["ppo"]},
+                goal=f"<= {goals.get(algo, 1.1)}x ppo (paper: {'1.135' if algo == 'ppo-eqic' else '1.34'}x)",
+                metrics={"ratio_to_ppo": ratio},
+                met=ratio <= goals.get(algo, 1.1),
+                subject=algo,
+            )
+        )
+    # the ceiling: the same scene stepped by MuJoCo alone
+    cfg = default_config(sizes.task, "ppo")
+    cfg.env.num_envs = sizes.num_envs
+    from skoop.envs import make_task
+
+    task = make_task(sizes.task, cfg.env)
+    sim = BatchedSim(task.model, sizes.num_envs, threads)
+    sim.set_state(np.arange(sizes.num_envs), task.sim.qpos.copy(), task.sim.qvel.copy())
+    target = task.default_q + 0.25 * np.random.default_rng(seed).uniform(-0.3, 0.3, (sizes.num_envs, task.nj))
+    sim.ctrl[:] = target
+    sim.batch.step(nstep=4)
+    t0 = time.perf_counter()
+    for _ in range(50):
+        sim.batch.step(nstep=4)
+    raw = sizes.num_envs * 50 / (time.perf_counter() - t0)
+    results.append(
+        Result(
+            case=f"ppo rollout env-steps/s vs raw physics, {sizes.num_envs} envs ({torch.get_num_threads()} torch thread(s))",
+            time_s=1.0 / rollout["ppo"],
+            baselines_s={"raw physics": 1.0 / raw},
+            goal="report (the env alone reaches >= 70 %: skoop bench env)",
+            metrics={"rollout_steps_per_s": rollout["ppo"], "raw_steps_per_s": raw, "fraction": rollout["ppo"] / raw},
+            subject="rollout step",
+        )
+    )
+    return results

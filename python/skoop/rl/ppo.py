@@ -1,0 +1,167 @@
+"""SKooP on rsl-rl-lib: a PPO subclass that owns the Koopman trainer (the way
+PPO owns RND), and the critic model that reads the Koopman latent.
+
+Data flow per env step: the sampled action u_k is written into the
+observation TensorDict ("koopman_action"), so it is stored with the
+observations; the critic computes its latent from x_k ("koopman") and u_k
+with the current autoencoder on every call, at rollout time and inside every
+PPO minibatch, and never stores it. (x_k, u_k, episode start) go into the
+Koopman replay; each iteration runs K Koopman minibatches before PPO's update.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+from rsl_rl.algorithms import PPO
+from rsl_rl.models import MLPModel
+from tensordict import TensorDict
+
+from skoop import _native
+from skoop.koopman import KoopmanConfig, KoopmanTrainer
+from skoop.symmetry import Rep
+
+LATENT, ACTION, STATE = "koopman_latent", "koopman_action", "koopman"
+
+
+class KoopmanCritic(MLPModel):
+    """rsl-rl-lib's MLPModel whose input group "koopman_latent" is filled, on
+    every forward, by the Koopman model: z_{k+1} = A f(x_k) + B u_k when
+    ``predict``, else z_k = f(x_k); detached."""
+
+    koopman: KoopmanTrainer | None = None  # set by SkoopPPO once both exist
+    predict: bool = True
+
+    def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False):
+        if self.koopman is None:
+            raise RuntimeError("KoopmanCritic used before SkoopPPO attached its Koopman trainer")
+        obs[LATENT] = self.koopman.latent(obs[STATE], obs[ACTION] if self.predict else None)
+        return super().forward(obs, masks=masks, hidden_state=hidden_state, stochastic_output=stochastic_output)
+
+
+class SkoopPPO(PPO):
+    """PPO plus an online Koopman autoencoder whose latent feeds the critic."""
+
+    koopman: KoopmanTrainer | None
+
+    @classmethod
+    def construct_algorithm(cls, obs: TensorDict, env: Any, cfg: dict, device: str) -> SkoopPPO:
+        """As PPO's, plus the Koopman trainer. `cfg["algorithm"]["koopman"]` holds
+        {"config": KoopmanConfig, "predict": bool, "state_rep", "action_rep",
+        "critic_base_rep"}; the reps are None for the non-symmetric variants, and
+        a symmetric critic's input representation is critic_base_rep + the latent's."""
+        alg_cfg = dict(cfg["algorithm"])
+        kspec = alg_cfg.pop("koopman", None)
+        cfg = {**cfg, "algorithm": alg_cfg}
+        trainer = None
+        if kspec is not None:
+            kcfg: KoopmanConfig = kspec["config"]
+            trainer = KoopmanTrainer(
+                kcfg, env.num_envs, obs[STATE].shape[1], env.num_actions, kspec.get("state_rep"), kspec.get("action_rep"), device=device
+            )
+            # the models and the rollout storage size themselves from these placeholders
+            obs = obs.clone()
+            obs[LATENT] = torch.zeros(env.num_envs, trainer.latent_dim, device=obs.device)
+            obs[ACTION] = torch.zeros(env.num_envs, env.num_actions, device=obs.device)
+            if kspec.get("critic_base_rep") is not None:
+                network = dict(cfg["critic"]["network_cfg"])
+                network["in_rep"] = Rep.direct_sum([kspec["critic_base_rep"], trainer.latent_rep], "critic input")
+                cfg["critic"] = {**cfg["critic"], "network_cfg": network}
+        alg = super().construct_algorithm(obs, env, cfg, device)
+        alg.koopman = trainer
+        alg.iteration = 0
+        alg._episode_starts = torch.ones(env.num_envs, dtype=torch.bool)
+        if trainer is not None:
+            if not isinstance(alg.critic, KoopmanCritic):
+                raise TypeError("a Koopman variant needs the critic class skoop.rl.ppo:KoopmanCritic")
+            alg.critic.koopman = trainer
+            alg.critic.predict = bool(kspec["predict"])
+        return alg
+
+    # --- rollout
+
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        if self.koopman is None:
+            return super().act(obs)
+        self.transition.hidden_states = (self.actor.get_hidden_state(), self.critic.get_hidden_state())
+        actions = self.actor(obs, stochastic_output=True).detach()
+        obs[ACTION] = actions  # stored with the observations: minibatches recompute the latent from it
+        self.transition.actions = actions
+        self.transition.values = self.critic(obs).detach()
+        self.transition.actions_log_prob = self.actor.get_output_log_prob(actions).detach()
+        self.transition.distribution_params = tuple(p.detach() for p in self.actor.output_distribution_params)
+        self.transition.observations = obs
+        return actions
+
+    def process_env_step(self, obs: TensorDict, rewards: torch.Tensor, dones: torch.Tensor, extras: dict) -> dict:
+        if self.koopman is not None:
+            k_obs = self.transition.observations
+            self.koopman.add(k_obs[STATE], self.transition.actions, self._episode_starts)
+            self._episode_starts = dones.detach().to("cpu", torch.bool).clone()
+        return super().process_env_step(obs, rewards, dones, extras)
+
+    def compute_returns(self, obs: TensorDict) -> None:
+        if self.koopman is not None:
+            # the last state's value needs an action for the predicted latent: the policy's mean
+            obs[ACTION] = self.actor(obs).detach()
+        super().compute_returns(obs)
+
+    # --- learning
+
+    def update(self) -> tuple[dict[str, float], dict[str, float]]:
+        koopman_losses: dict[str, float] = {}
+        if self.koopman is not None and self.koopman.ready:
+            koopman_losses = self.koopman.update(self.iteration)
+        loss_dict, stats_dict = super().update()
+        loss_dict.update({k.replace("koopman/", "koopman_"): v for k, v in koopman_losses.items() if k != "koopman/beta"})
+        if self.koopman is not None:
+            a, _ = self.koopman.model.matrices()
+            stats_dict["Koopman/spectral_radius"] = float(abs(_native.eigvals(a)).max())
+            stats_dict["Koopman/replay_windows"] = float(len(self.koopman.replay))
+            if koopman_losses:
+                stats_dict["Koopman/beta"] = koopman_losses["koopman/beta"]
+        bad = [k for k, v in {**loss_dict, **stats_dict}.items() if not math.isfinite(v)]
+        bad += [name for name, p in self._named_parameters() if not torch.isfinite(p).all()]
+        if bad:
+            raise FloatingPointError(f"training diverged at iteration {self.iteration}: non-finite {', '.join(bad[:5])}")
+        self.iteration += 1
+        return loss_dict, stats_dict
+
+    def _named_parameters(self):
+        yield from (("actor." + n, p) for n, p in self.actor.named_parameters())
+        yield from (("critic." + n, p) for n, p in self.critic.named_parameters())
+        if self.koopman is not None:
+            yield from (("koopman." + n, p) for n, p in self.koopman.model.named_parameters())
+
+    def train_mode(self) -> None:
+        super().train_mode()
+        if self.koopman is not None:
+            self.koopman.model.train()
+
+    def eval_mode(self) -> None:
+        super().eval_mode()
+        if self.koopman is not None:
+            self.koopman.model.eval()
+
+    # --- checkpoints
+
+    def save(self, include_replay: bool | None = None) -> dict:
+        saved = super().save()
+        saved["skoop_iteration"] = self.iteration
+        saved["skoop_episode_starts"] = self._episode_starts.clone()
+        if self.koopman is not None:
+            saved["koopman"] = self.koopman.state_dict(include_replay)
+        return saved
+
+    def load(self, loaded_dict: dict, load_cfg: dict | None = None, strict: bool = True) -> bool:
+        result = super().load(loaded_dict, load_cfg, strict)
+        self.iteration = int(loaded_dict.get("skoop_iteration", 0))
+        if "skoop_episode_starts" in loaded_dict:
+            self._episode_starts = loaded_dict["skoop_episode_starts"].clone()
+        if self.koopman is not None:
+            if "koopman" not in loaded_dict:
+                raise ValueError("this checkpoint has no Koopman trainer state, but the run uses one")
+            self.koopman.load_state_dict(loaded_dict["koopman"])
+        return result

@@ -1,0 +1,206 @@
+"""The training runner: rsl-rl-lib's OnPolicyRunner plus what a long run needs
+(Koopman warm-up, atomic checkpoints with the whole training state, a
+one-line progress report, the last good state kept for a diverging run)."""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from rsl_rl.runners import OnPolicyRunner
+
+from skoop.envs import LeggedTask, RslRlVecEnv
+from skoop.nn import EquivariantNetwork, std_orbits
+from skoop.rl.config import TrainConfig
+from skoop.rl.ppo import SkoopPPO
+from skoop.symmetry import C2, Rep
+
+CHECKPOINT_FORMAT = 1
+
+
+def rsl_rl_config(cfg: TrainConfig, task: LeggedTask) -> dict:
+    """The rsl-rl-lib train_cfg of a variant: class_name hooks, obs_groups, PPO settings."""
+    v, p, m = cfg.variant, cfg.ppo, cfg.model
+    reps = task.representations(C2) if v.symmetric else None
+    actor: dict[str, Any] = {"class_name": "rsl_rl.models:MLPModel", "hidden_dims": list(m.hidden_dims), "activation": m.activation}
+    critic: dict[str, Any] = {
+        "class_name": "skoop.rl.ppo:KoopmanCritic" if v.koopman else "rsl_rl.models:MLPModel",
+        "hidden_dims": list(m.hidden_dims),
+        "activation": m.activation,
+    }
+    critic_groups = ["policy", "privileged"] + (["koopman_latent"] if v.koopman else [])
+    if v.symmetric:
+        actor["network_cfg"] = {"class_name": EquivariantNetwork, "in_rep": reps["policy"], "out_rep": reps["actions"], "hidden_dims": list(m.hidden_dims), "activation": m.activation}
+        actor["distribution_cfg"] = {"class_name": "skoop.nn.distributions:TiedGaussianDistribution", "orbits": std_orbits(reps["actions"]), "init_std": p.init_noise_std}
+        base = Rep.direct_sum([reps["policy"], reps["privileged"]], "critic input")
+        critic["network_cfg"] = {"class_name": EquivariantNetwork, "in_rep": base, "out_rep": Rep.trivial(C2), "hidden_dims": list(m.hidden_dims), "activation": m.activation}
+    else:
+        actor["distribution_cfg"] = {"class_name": "rsl_rl.modules:GaussianDistribution", "init_std": p.init_noise_std}
+    algorithm: dict[str, Any] = {
+        "class_name": SkoopPPO,
+        "num_learning_epochs": p.num_learning_epochs,
+        "num_mini_batches": p.num_mini_batches,
+        "clip_param": p.clip_param,
+        "gamma": p.gamma,
+        "lam": p.lam,
+        "value_loss_coef": p.value_loss_coef,
+        "use_clipped_value_loss": p.use_clipped_value_loss,
+        "entropy_coef": p.entropy_coef,
+        "learning_rate": p.learning_rate,
+        "max_grad_norm": p.max_grad_norm,
+        "schedule": p.schedule,
+        "desired_kl": p.desired_kl,
+    }
+    if v.koopman:
+        algorithm["koopman"] = {
+            "config": cfg.koopman,
+            "predict": v.predict,
+            "state_rep": task.frame_layout.rep(C2) if v.koopman == "ecdae" else None,
+            "action_rep": task.robot.symmetry.rep(C2) if v.koopman == "ecdae" else None,
+            "critic_base_rep": critic["network_cfg"]["in_rep"] if v.symmetric else None,
+        }
+    return {
+        "num_steps_per_env": p.num_steps_per_env,
+        "save_interval": cfg.save_interval,
+        "obs_groups": {"actor": ["policy"], "critic": critic_groups},
+        "actor": actor,
+        "critic": critic,
+        "algorithm": algorithm,
+        "logger": "tensorboard",
+        "check_for_nan": True,
+    }
+
+
+def atomic_save(obj: Any, path: Path) -> None:
+    """torch.save to a temporary file in the same directory, then rename: a
+    crash leaves either the old file or the new one, never half of one."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+class SkoopRunner(OnPolicyRunner):
+    alg: SkoopPPO
+
+    def __init__(self, env: RslRlVecEnv, train_cfg: dict, log_dir: str | None, device: str, total_iterations: int):
+        super().__init__(env, train_cfg, log_dir, device)
+        self.task = env.task
+        self.total_iterations = total_iterations
+        self.last_good: dict | None = None
+        self.iteration_callbacks.append(SkoopRunner._remember_good_state)
+        self._log_rsl = self.logger.log
+        self.logger.log = self._log  # rsl-rl's writer for TensorBoard, our one-line progress for people
+        init_writer = self.logger.init_logging_writer
+
+        def quiet_init() -> None:  # rsl-rl reports storing git diffs of whatever repo holds it
+            with contextlib.redirect_stdout(io.StringIO()):
+                init_writer()
+
+        self.logger.init_logging_writer = quiet_init
+
+    # --- the Koopman warm-up: fill the replay before the first policy update
+
+    def warm_up(self, max_rollouts: int = 20) -> int:
+        """Collect rollouts with the initial policy until the Koopman replay can
+        fill a minibatch; returns how many were needed (0 without Koopman)."""
+        k = self.alg.koopman
+        if k is None or k.ready:
+            return 0
+        obs = self.env.get_observations().to(self.device)
+        done = 0
+        with torch.inference_mode():
+            while not k.ready:
+                if done == max_rollouts:
+                    raise RuntimeError(f"Koopman warm-up: {len(k.replay)} windows after {done} rollouts, fewer than a minibatch of {k.cfg.batch_size}")
+                for _ in range(self.cfg["num_steps_per_env"]):
+                    actions = self.alg.act(obs)
+                    obs, rewards, dones, extras = self.env.step(actions.to(self.env.device))
+                    self.alg.process_env_step(obs.to(self.device), rewards.to(self.device), dones.to(self.device), extras)
+                self.alg.storage.clear()
+                done += 1
+        print(f"[skoop] Koopman warm-up: {done} rollout(s), {len(k.replay)} windows in the replay", flush=True)
+        return done
+
+    # --- progress
+
+    def _log(self, **kw: Any) -> None:
+        with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints a block per iteration
+            self._log_rsl(**kw)
+        lg, it = self.logger, kw["it"]
+        done = it + 1 - kw["start_it"]
+        per_it = lg.tot_time / max(done, 1)
+        eta = per_it * (self.total_iterations - 1 - it)
+        ret = lg.step_buffers.get("Training/mean_reward")
+        ret_s = f"{np.mean(ret):8.3f}" if ret else "     n/a"
+        length = f"{np.mean(lg.length_buffer):6.0f}" if len(lg.length_buffer) else "   n/a"
+        koop = kw["loss_dict"].get("koopman_loss")
+        koop_s = f" | koopman {koop:.4f}" if koop is not None else ""
+        steps = self.cfg["num_steps_per_env"] * self.env.num_envs / max(kw["collect_time"] + kw["learn_time"], 1e-9)
+        print(
+            f"[it {it + 1:>5}/{self.total_iterations}] return {ret_s} | ep len {length} | value {kw['loss_dict']['value']:.4f}"
+            f"{koop_s} | {steps:7.0f} steps/s | {per_it:5.2f} s/it | ETA {time.strftime('%H:%M:%S', time.gmtime(eta))}",
+            flush=True,
+        )
+
+    @staticmethod
+    def _remember_good_state(runner: SkoopRunner, it: int, loss_dict: dict, stats_dict: dict) -> None:
+        # every iteration that got here was finite (SkoopPPO.update checks); keep
+        # its learner state without the replay, for a checkpoint if a later one diverges
+        runner.last_good = {"iter": it, "alg": copy.deepcopy(runner.alg.save(include_replay=False))}
+
+    # --- checkpoints
+
+    def checkpoint(self, alg_state: dict | None = None, iteration: int | None = None) -> dict:
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "alg": self.alg.save() if alg_state is None else alg_state,
+            "iter": self.current_learning_iteration if iteration is None else iteration,
+            "task": self.task.training_state(),
+            "rng": {"torch": torch.get_rng_state(), "numpy_task": self.task.rng.bit_generator.state},
+        }
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        path = Path(path)
+        atomic_save(self.checkpoint(), path)
+        atomic_save({"file": path.name, "iter": self.current_learning_iteration}, path.parent / "latest.pt")
+
+    def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None) -> dict:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no checkpoint at {path}")
+        try:
+            state = torch.load(path, weights_only=False, map_location=map_location or self.device)
+        except Exception as e:  # truncated or foreign files raise many kinds of errors
+            raise ValueError(f"checkpoint {path} is corrupt or not a skoop checkpoint ({type(e).__name__}: {e})") from None
+        if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"checkpoint {path} is not a skoop checkpoint of format {CHECKPOINT_FORMAT}")
+        self.alg.load(state["alg"], load_cfg, strict)
+        self.current_learning_iteration = state["iter"]
+        self.task.load_training_state(state["task"])
+        torch.set_rng_state(state["rng"]["torch"])
+        self.task.rng.bit_generator.state = state["rng"]["numpy_task"]
+        return {}
+
+    def save_last_good(self, path: Path) -> bool:
+        """Write the last finite learner state (from the iteration before a divergence)."""
+        if self.last_good is None:
+            return False
+        atomic_save(self.checkpoint(self.last_good["alg"], self.last_good["iter"]), path)
+        return True

@@ -1,0 +1,134 @@
+"""``skoop train``: a run directory, the resolved configuration, the runner,
+and a checkpoint whatever way the run ends (finished, Ctrl-C, diverged).
+
+A run directory holds ``config.yaml`` (the resolved TrainConfig),
+``versions.json`` (packages, git state), checkpoints ``model_<it>.pt`` with
+``latest.pt`` naming the newest, and TensorBoard logs. ``--resume RUN_DIR``
+reads the configuration from there and trains on until ``iterations`` (the
+total, not additional: re-running the same command after a crash finishes the
+job).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import platform
+import subprocess
+import sys
+import time
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+import torch
+import yaml
+
+from skoop.envs import RslRlVecEnv, make_task
+from skoop.rl.config import TrainConfig, from_dict, to_dict
+from skoop.rl.runner import SkoopRunner, rsl_rl_config
+
+EXIT_INTERRUPTED, EXIT_DIVERGED = 130, 3
+
+
+def _versions() -> dict:
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for dist in ("skoop", "torch", "mujoco", "rsl-rl-lib", "numpy"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            out[dist] = None
+    try:
+        root = Path(__file__).resolve().parents[3]
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain"], capture_output=True, text=True, timeout=5)
+        if commit.returncode == 0:
+            out["git_commit"], out["git_dirty"] = commit.stdout.strip(), bool(dirty.stdout.strip())
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return out
+
+
+def default_run_dir(cfg: TrainConfig) -> Path:
+    return Path("runs") / cfg.task / cfg.algo / time.strftime("%Y%m%d-%H%M%S")
+
+
+def build(cfg: TrainConfig, run_dir: Path) -> SkoopRunner:
+    torch.set_num_threads(max(1, cfg.torch_threads))
+    torch.manual_seed(cfg.seed)
+    if cfg.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError("--device cuda was asked for, but torch sees no CUDA device")
+    cfg.env.num_envs, cfg.env.seed = cfg.num_envs, cfg.seed
+    task = make_task(cfg.task, cfg.env, cfg.robot)
+    env = RslRlVecEnv(task, device=cfg.device)
+    with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl-lib prints every model's structure
+        runner = SkoopRunner(env, rsl_rl_config(cfg, task), str(run_dir), cfg.device, cfg.iterations)
+    n_actor = sum(p.numel() for p in runner.alg.actor.parameters())
+    n_critic = sum(p.numel() for p in runner.alg.critic.parameters())
+    print(f"[skoop] actor {type(runner.alg.actor.mlp).__name__} ({n_actor} parameters), critic {type(runner.alg.critic.mlp).__name__} ({n_critic})", flush=True)
+    return runner
+
+
+def load_config(run_dir: Path) -> TrainConfig:
+    path = run_dir / "config.yaml"
+    if not path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a skoop run directory (no config.yaml)")
+    return from_dict(yaml.safe_load(path.read_text()))
+
+
+def latest_checkpoint(run_dir: Path) -> Path:
+    pointer = run_dir / "latest.pt"
+    if not pointer.is_file():
+        raise FileNotFoundError(f"no checkpoint in {run_dir} (latest.pt is missing)")
+    try:
+        name = torch.load(pointer, weights_only=False)["file"]
+    except Exception as e:
+        raise ValueError(f"{pointer} is corrupt ({type(e).__name__}: {e})") from None
+    return run_dir / name
+
+
+def train(cfg: TrainConfig, resume: Path | None = None) -> int:
+    """Train (or resume) and return the process exit code."""
+    run_dir = resume or Path(cfg.run_dir or default_run_dir(cfg))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if resume is None:
+        cfg.run_dir = str(run_dir)
+        (run_dir / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+        (run_dir / "versions.json").write_text(json.dumps(_versions(), indent=2))
+    runner = build(cfg, run_dir)
+    if resume is not None:
+        ckpt = latest_checkpoint(run_dir)
+        runner.load(str(ckpt))
+        print(f"[skoop] resumed {run_dir} from {ckpt.name} (iteration {runner.current_learning_iteration + 1} done)", flush=True)
+    done = 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1
+    remaining = cfg.iterations - done
+    print(f"[skoop] {cfg.algo} on {cfg.task}: {cfg.num_envs} envs, iterations {done}..{cfg.iterations}, device {cfg.device}, run {run_dir}", flush=True)
+    if remaining <= 0:
+        print("[skoop] nothing to do: the run has reached its iterations", flush=True)
+        return 0
+    try:
+        if done == 0:
+            runner.warm_up()
+        runner.learn(remaining, init_at_random_ep_len=done == 0)
+    except KeyboardInterrupt:
+        it = runner.current_learning_iteration
+        if it is not None:
+            runner.save(str(run_dir / f"model_{it}.pt"))
+            print(f"\n[skoop] interrupted: checkpoint of iteration {it + 1} in {run_dir}; resume with skoop train --resume {run_dir}", file=sys.stderr)
+        else:
+            print("\n[skoop] interrupted before the first iteration finished: nothing saved", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except (FloatingPointError, ValueError) as e:
+        if not _diverged(e):
+            raise
+        path = run_dir / "last_good.pt"
+        saved = runner.save_last_good(path)
+        where = f"the last good state is in {path}" if saved else "no iteration finished, nothing saved"
+        print(f"[skoop] stopped: {e}; {where}", file=sys.stderr)
+        return EXIT_DIVERGED
+    print(f"[skoop] done: {run_dir}", flush=True)
+    return 0
+
+
+def _diverged(e: Exception) -> bool:
+    return isinstance(e, FloatingPointError) or "NaN" in str(e) or "Inf" in str(e) or "nonfinite" in str(e).lower()

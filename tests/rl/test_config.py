@@ -1,0 +1,74 @@
+import pytest
+import yaml
+
+from skoop.rl.config import REFERENCE_PPO, VARIANTS, apply_overrides, default_config, from_dict, to_dict
+
+
+@pytest.mark.parametrize("task", ["stand-dance", "walk-slope", "push-door"])
+@pytest.mark.parametrize("algo", sorted(VARIANTS))
+def test_variants_take_the_reference_settings(task, algo):
+    cfg = default_config(task, algo)
+    family = algo if algo in ("ppo", "ppo-eqic") else "skoop"
+    lr, hidden = REFERENCE_PPO[(task, family)]
+    assert cfg.ppo.learning_rate == lr and cfg.model.hidden_dims == hidden
+    v = VARIANTS[algo]
+    assert cfg.variant == v
+    if v.koopman:
+        assert cfg.koopman.kind == v.koopman
+    assert type(cfg.env).__name__.replace("Config", "").lower() == task.replace("-", "")
+
+
+def test_the_table_of_variants():
+    assert VARIANTS["skoop"].symmetric and VARIANTS["skoop"].koopman == "ecdae" and VARIANTS["skoop"].predict
+    assert not VARIANTS["skoop-nosym"].symmetric and VARIANTS["skoop-nosym"].koopman == "cdae"
+    assert VARIANTS["ppo-eqic"].symmetric and VARIANTS["ppo-eqic"].koopman is None
+    assert not VARIANTS["skoop-nopred"].predict
+
+
+def test_overrides_parse_by_field_type():
+    cfg = apply_overrides(
+        default_config("push-door", "skoop"),
+        [
+            "ppo.learning_rate=3e-4",
+            "env.randomization.enabled=false",
+            "model.hidden_dims=64,32",
+            "koopman.loss.norm=l2",
+            "env.door.side=left",
+            "env.friction=0.4",
+            "env.friction=none",
+            "num_envs=16",
+        ],
+    )
+    assert cfg.ppo.learning_rate == 3e-4 and cfg.env.randomization.enabled is False
+    assert cfg.model.hidden_dims == (64, 32) and cfg.koopman.loss.norm == "l2" and cfg.env.door.side == "left"
+    assert cfg.env.friction is None and cfg.num_envs == 16
+
+
+@pytest.mark.parametrize(
+    "override, error, match",
+    [
+        ("ppo.learnig_rate=1", KeyError, "learning_rate"),
+        ("nope.x=1", KeyError, "nope"),
+        ("ppo.learning_rate=fast", ValueError, "float"),
+        ("env.randomization.enabled=maybe", ValueError, "true or false"),
+        ("koopman.loss.norm=l1", ValueError, "squared"),
+        ("ppo=1", ValueError, "section"),
+        ("ppo.learning_rate", ValueError, "key=value"),
+    ],
+)
+def test_bad_overrides_raise_naming_the_problem(override, error, match):
+    with pytest.raises(error, match=match):
+        apply_overrides(default_config(), [override])
+
+
+def test_config_round_trips_through_yaml():
+    cfg = apply_overrides(default_config("walk-slope", "skoop-nosym"), ["env.terrain.levels=4", "model.hidden_dims=32,32"])
+    back = from_dict(yaml.safe_load(yaml.safe_dump(to_dict(cfg))))
+    assert back == cfg
+
+
+def test_unknown_task_or_algo():
+    with pytest.raises(KeyError, match="stand-dance"):
+        default_config("moonwalk")
+    with pytest.raises(KeyError, match="skoop"):
+        default_config("stand-dance", "sac")

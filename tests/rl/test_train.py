@@ -1,0 +1,208 @@
+"""Training end to end: every variant on every task, the critic's latent,
+checkpoints that survive interruption, clear errors, the divergence guard."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from skoop.rl.config import VARIANTS, apply_overrides, default_config
+from skoop.rl.runner import rsl_rl_config
+from skoop.rl.train import EXIT_DIVERGED, EXIT_INTERRUPTED, build, latest_checkpoint, load_config, train
+
+TINY = [
+    "num_envs=8",
+    "ppo.num_steps_per_env=8",
+    "ppo.num_mini_batches=2",
+    "ppo.num_learning_epochs=1",
+    "model.hidden_dims=16,16",
+    "koopman.hidden_dims=16,16",
+    "koopman.batch_size=32",
+    "koopman.minibatches_per_iteration=2",
+    "koopman.replay_capacity=800",
+]
+
+
+def tiny(task="stand-dance", algo="skoop", *extra, run_dir=None):
+    cfg = apply_overrides(default_config(task, algo), TINY + list(extra))
+    cfg.run_dir = str(run_dir) if run_dir else None
+    return cfg
+
+
+@pytest.mark.parametrize("task", ["stand-dance", "walk-slope", "push-door"])
+@pytest.mark.parametrize("algo", sorted(VARIANTS))
+def test_every_variant_trains_on_every_task(task, algo, tmp_path):
+    cfg = tiny(task, algo, "iterations=2", run_dir=tmp_path)
+    assert train(cfg) == 0
+    assert latest_checkpoint(tmp_path).name == "model_1.pt"
+    assert (tmp_path / "config.yaml").is_file() and (tmp_path / "versions.json").is_file()
+    assert any(p.name.startswith("events") for p in tmp_path.iterdir()), "TensorBoard logs"
+
+
+def test_the_critic_gets_the_predicted_latent(tmp_path):
+    runner = build(tiny(), tmp_path)
+    alg, k = runner.alg, runner.alg.koopman
+    assert alg.critic.predict
+    obs = runner.env.get_observations()
+    with torch.inference_mode():
+        actions = alg.act(obs)
+    latent = obs["koopman_latent"]
+    assert latent.shape == (8, k.latent_dim) == (8, 3 * runner.task.frame_layout.dim)
+    with torch.no_grad():
+        want = k.model.step(k.model.encode(k.normalizer(obs["koopman"])), actions)
+    torch.testing.assert_close(latent, want)
+    assert torch.equal(obs["koopman_action"], actions)
+    # the symmetric critic's input representation includes the latent's, in isotypic layout
+    in_rep = alg.critic.mlp.in_rep
+    assert in_rep.dim == runner.task.policy_layout.dim + runner.task.privileged_layout.dim + k.latent_dim
+
+
+def test_nopred_critic_gets_the_current_latent(tmp_path):
+    runner = build(tiny("stand-dance", "skoop-nosym-nopred"), tmp_path)
+    obs = runner.env.get_observations()
+    with torch.inference_mode():
+        runner.alg.act(obs)
+    k = runner.alg.koopman
+    with torch.no_grad():
+        torch.testing.assert_close(obs["koopman_latent"], k.model.encode(k.normalizer(obs["koopman"])))
+
+
+def state_of(runner):
+    s = runner.alg.save()
+    return s
+
+
+def assert_same(a, b, path=""):
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for key in a:
+            assert_same(a[key], b[key], f"{path}.{key}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{path}[{i}]")
+    elif torch.is_tensor(a):
+        assert torch.equal(a, b), path
+    elif isinstance(a, np.ndarray):
+        np.testing.assert_array_equal(a, b, err_msg=path)
+    else:
+        assert a == b, path
+
+
+def test_a_resumed_run_has_the_state_it_was_saved_with(tmp_path):
+    cfg = tiny(run_dir=tmp_path)
+    cfg.iterations = 3
+    assert train(cfg) == 0
+    saved = torch.load(latest_checkpoint(tmp_path), weights_only=False)
+    runner = build(load_config(tmp_path), tmp_path)
+    runner.load(str(latest_checkpoint(tmp_path)))
+    assert runner.current_learning_iteration == 2
+    assert_same(runner.alg.save(), saved["alg"])
+    assert runner.task.training_state() == saved["task"]
+    assert torch.equal(torch.get_rng_state(), saved["rng"]["torch"])
+
+
+def test_kill_and_resume(tmp_path):
+    """SIGINT mid-run writes a checkpoint; --resume continues to the total."""
+    cmd = [sys.executable, "-m", "skoop.cli", "train", "--run-dir", str(tmp_path), "--iterations", "200", *TINY, "save_interval=1000"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        if line.startswith("[it     3/"):
+            proc.send_signal(signal.SIGINT)
+            break
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == EXIT_INTERRUPTED, "".join(lines) + out
+    ckpt = latest_checkpoint(tmp_path)
+    done = torch.load(ckpt, weights_only=False)["iter"] + 1
+    assert done >= 3
+    resumed = subprocess.run([sys.executable, "-m", "skoop.cli", "train", "--resume", str(tmp_path), "--iterations", str(done + 2)], capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    assert f"iteration {done} done" in resumed.stdout and f"[it {done + 2:>5}/{done + 2}]" in resumed.stdout
+    assert torch.load(latest_checkpoint(tmp_path), weights_only=False)["iter"] == done + 1
+
+
+def test_corrupt_and_missing_checkpoints_give_clear_errors(tmp_path):
+    cfg = tiny(run_dir=tmp_path)
+    cfg.iterations = 1
+    train(cfg)
+    runner = build(load_config(tmp_path), tmp_path)
+    ckpt = latest_checkpoint(tmp_path)
+    ckpt.write_bytes(ckpt.read_bytes()[:1000])
+    with pytest.raises(ValueError, match="corrupt"):
+        runner.load(str(ckpt))
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        runner.load(str(tmp_path / "model_99.pt"))
+    (tmp_path / "latest.pt").unlink()
+    with pytest.raises(FileNotFoundError, match="latest.pt"):
+        latest_checkpoint(tmp_path)
+    with pytest.raises(FileNotFoundError, match="config.yaml"):
+        load_config(tmp_path / "elsewhere")
+
+
+def test_a_diverging_run_stops_with_the_last_good_state(tmp_path, monkeypatch):
+    from rsl_rl.algorithms import PPO
+
+    real = PPO.update
+    calls = {"n": 0}
+
+    def update_then_diverge(self):
+        out = real(self)
+        calls["n"] += 1
+        if calls["n"] == 3:  # the optimizer step of the third iteration produced NaN weights
+            with torch.no_grad():
+                self.actor.mlp[0].weight.fill_(float("nan"))
+        return out
+
+    monkeypatch.setattr(PPO, "update", update_then_diverge)
+    cfg = tiny("stand-dance", "ppo", run_dir=tmp_path)
+    cfg.iterations = 10
+    assert train(cfg) == EXIT_DIVERGED
+    good = torch.load(tmp_path / "last_good.pt", weights_only=False)
+    assert good["iter"] == 1, "the state after the second (last finite) iteration"
+    assert all(torch.isfinite(v).all() for v in good["alg"]["actor_state_dict"].values())
+
+
+def test_train_config_maps_onto_rsl_rl(tmp_path):
+    runner = build(tiny("push-door", "ppo-eqic"), tmp_path)
+    rc = rsl_rl_config(tiny("push-door", "ppo-eqic"), runner.task)
+    assert rc["obs_groups"] == {"actor": ["policy"], "critic": ["policy", "privileged"]}
+    assert type(runner.alg.actor.distribution).__name__ == "TiedGaussianDistribution"
+    assert runner.alg.actor.distribution.std_param.shape == (6,)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "skoop"])
+def test_exported_onnx_matches_the_torch_policy(algo, tmp_path):
+    import json
+
+    import onnxruntime
+
+    from skoop.rl.export import export, load_actor
+
+    cfg = tiny("stand-dance", algo, run_dir=tmp_path)
+    cfg.iterations = 1
+    train(cfg)
+    onnx_path, json_path = export(tmp_path)
+    actor, task, _ = load_actor(tmp_path)
+    x = torch.randn(5, task.policy_layout.dim)
+    from tensordict import TensorDict
+
+    with torch.no_grad():
+        want = actor(TensorDict({"policy": x}, batch_size=[5])).numpy()
+    sess = onnxruntime.InferenceSession(str(onnx_path))
+    got = np.concatenate([sess.run(None, {sess.get_inputs()[0].name: x[i : i + 1].numpy()})[0] for i in range(5)])
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+    import onnx
+
+    ops = {n.op_type for n in onnx.load(str(onnx_path)).graph.node}
+    assert "Gather" not in ops and "Concat" not in ops, f"symmetry code leaked into the graph: {ops}"
+    spec = json.loads(json_path.read_text())
+    assert spec["input"]["dim"] == task.policy_layout.dim and len(spec["output"]["joint_names"]) == 12
+    assert sum(f["dim"] for f in spec["input"]["fields"]) == spec["input"]["dim"]

@@ -206,3 +206,21 @@ def test_exported_onnx_matches_the_torch_policy(algo, tmp_path):
     spec = json.loads(json_path.read_text())
     assert spec["input"]["dim"] == task.policy_layout.dim and len(spec["output"]["joint_names"]) == 12
     assert sum(f["dim"] for f in spec["input"]["fields"]) == spec["input"]["dim"]
+
+
+def test_a_short_skoop_run_learns(tmp_path):
+    """skoop on stand-dance at the CPU default (64 envs), fixed seed: the mean
+    episode return of the last iterations is well above that of the first ones.
+    Measured when written (seed 1, 40 iterations): 0.019 at iteration 10,
+    0.075 at 40; other seeds 0.014 -> 0.053 and 0.023 -> 0.031."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    cfg = default_config("stand-dance", "skoop")
+    cfg.seed, cfg.iterations, cfg.run_dir = 1, 40, str(tmp_path)
+    assert train(cfg) == 0
+    events = EventAccumulator(str(next(tmp_path.glob("events*"))))
+    events.Reload()
+    returns = np.array([e.value for e in events.Scalars("Training/mean_reward")])
+    assert len(returns) == 40
+    early, late = returns[4:10].mean(), returns[-5:].mean()  # iterations 5-10: episodes have settled
+    assert late > 1.5 * early, (early, late, returns.round(4).tolist())

@@ -20,7 +20,7 @@ import numpy as np
 from skoop.envs import rotations as rot
 from skoop.envs.sim import BatchedSim
 from skoop.robots import RobotSpec
-from skoop.symmetry import C2, Field, ObservationLayout, Rep, mirror_name
+from skoop.symmetry import C2, Axial, Field, Invariant, Joints, Named, ObservationLayout, Polar, Rep, mirror_name
 
 STANCE, SWING = 0, 1
 
@@ -66,6 +66,24 @@ class RewardCurriculumConfig:
     step: float = 0.2
     threshold: float = 0.2
     every_steps: int = 200
+
+
+@dataclass
+class PenaltyWeights:
+    """The penalties every task shares (TASKS.md), multiplied by dt in the env;
+    a task's reward weights extend this with its own terms. 0 disables a term."""
+
+    feet_slip: float = -0.4
+    feet_clearance: float = -300.0
+    collision: float = -2.0
+    torque_limits: float = -0.01
+    rear_air: float = -0.5
+    action_rate: float = -0.03
+    action_q_diff: float = -1.0
+    dof_vel: float = -1e-4
+    dof_acc: float = -2.5e-7
+    dof_pos_limits: float = -10.0
+    foot_shift: float = -50.0
 
 
 @dataclass
@@ -138,6 +156,39 @@ class LeggedTask:
     def reward_terms(self) -> Mapping[str, Callable[[], np.ndarray]]:
         """Reward functions by name; their weights are the fields of cfg.rewards."""
         raise NotImplementedError
+
+    def penalty_terms(self, penalised: tuple[str, ...]) -> dict[str, Callable[[], np.ndarray]]:
+        """The shared penalties of PenaltyWeights (the collision count over `penalised`)."""
+        from skoop.envs import rewards as R
+
+        return {
+            "feet_slip": lambda: R.feet_slip(self),
+            "feet_clearance": lambda: R.feet_clearance(self),
+            "collision": lambda: R.collision(self, penalised),
+            "torque_limits": lambda: R.torque_limits(self),
+            "rear_air": lambda: R.rear_air(self),
+            "action_rate": lambda: R.action_rate(self),
+            "action_q_diff": lambda: R.action_q_diff(self),
+            "dof_vel": lambda: R.dof_vel(self),
+            "dof_acc": lambda: R.dof_acc(self),
+            "dof_pos_limits": lambda: R.dof_pos_limits(self),
+            "foot_shift": lambda: R.foot_shift(self),
+        }
+
+    def shared_privileged_terms(self, contact_bodies: tuple[str, ...]) -> tuple[ObsTerm, ...]:
+        """The critic's extras common to the tasks: base velocities, the
+        randomised parameters mapped to [-1, 1], and contact flags."""
+        dr = self.cfg.randomization
+        return (
+            ObsTerm(Field("base_lin_vel", Polar(), 2.0), lambda t: t.base_lin_vel),
+            ObsTerm(Field("base_ang_vel", Axial(), 0.25), lambda t: t.base_ang_vel),
+            ObsTerm(Field("friction", Invariant()), lambda t: t.normalized(t.friction, dr.friction)),
+            ObsTerm(Field("restitution", Invariant()), lambda t: t.normalized(t.restitution, dr.restitution)),
+            ObsTerm(Field("joint_friction", Joints(self.robot.symmetry, signed=False)), lambda t: t.normalized(t.joint_friction, dr.joint_friction)),
+            ObsTerm(Field("com_offset", Polar()), lambda t: t.normalized(t.com_offset, dr.com_offset_xz)),
+            ObsTerm(Field("added_mass", Invariant()), lambda t: t.normalized(t.added_mass, dr.added_mass)),
+            ObsTerm(Field("contacts", Named(contact_bodies)), lambda t: t.contact(contact_bodies, 0.1)),
+        )
 
     def extra_terminations(self) -> np.ndarray:
         return np.zeros(self.num_envs, dtype=bool)

@@ -17,9 +17,9 @@ import mujoco
 import numpy as np
 
 from skoop.envs import rewards as R
-from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm, RewardCurriculumConfig, add_floor
+from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm, PenaltyWeights, RewardCurriculumConfig, add_floor
 from skoop.robots.cyberdog2 import box_inertia
-from skoop.symmetry import Axial, Custom, Field, Invariant, Joints, Named, Polar
+from skoop.symmetry import Custom, Field, Invariant, Joints, Named, Polar
 
 PANEL = (0.9, 0.05, 2.8)  # m
 HINGE_IN_FRAME = (0.025, 0.03, 0.0)  # hinge position in the frame
@@ -33,23 +33,12 @@ PENALISED = ("base", "FR_thigh", "FL_thigh", "FR_calf", "FL_calf", "RL_calf", "R
 
 
 @dataclass
-class PushDoorRewards:
+class PushDoorRewards(PenaltyWeights):
     only_move_forward: float = 3.0
     face_forward: float = -0.1
     not_too_upright: float = -0.4
     upright: float = 1.0
     lift_up_linear: float = 0.5
-    feet_slip: float = -0.4
-    feet_clearance: float = -300.0
-    collision: float = -2.0
-    torque_limits: float = -0.01
-    rear_air: float = -0.5
-    action_rate: float = -0.03
-    action_q_diff: float = -1.0
-    dof_vel: float = -1e-4
-    dof_acc: float = -2.5e-7
-    dof_pos_limits: float = -10.0
-    foot_shift: float = -50.0
 
 
 @dataclass
@@ -199,16 +188,8 @@ class PushDoor(LeggedTask):
         )
 
     def privileged_terms(self) -> tuple[ObsTerm, ...]:
-        dr, d = self.cfg.randomization, self.cfg.door
-        return (
-            ObsTerm(Field("base_lin_vel", Polar(), 2.0), lambda t: t.base_lin_vel),
-            ObsTerm(Field("base_ang_vel", Axial(), 0.25), lambda t: t.base_ang_vel),
-            ObsTerm(Field("friction", Invariant()), lambda t: t.normalized(t.friction, dr.friction)),
-            ObsTerm(Field("restitution", Invariant()), lambda t: t.normalized(t.restitution, dr.restitution)),
-            ObsTerm(Field("joint_friction", Joints(self.robot.symmetry, signed=False)), lambda t: t.normalized(t.joint_friction, dr.joint_friction)),
-            ObsTerm(Field("com_offset", Polar()), lambda t: t.normalized(t.com_offset, dr.com_offset_xz)),
-            ObsTerm(Field("added_mass", Invariant()), lambda t: t.normalized(t.added_mass, dr.added_mass)),
-            ObsTerm(Field("contacts", Named(PENALISED)), lambda t: t.contact(PENALISED, 0.1)),
+        d = self.cfg.door
+        return self.shared_privileged_terms(PENALISED) + (
             ObsTerm(Field("hinge_friction", Invariant()), lambda t: t.normalized(t.hinge_friction, d.hinge_friction)),
             ObsTerm(Field("hinge_velocity", Invariant()), lambda t: t.hinge_velocity),
         )
@@ -225,17 +206,8 @@ class PushDoor(LeggedTask):
             "not_too_upright": lambda: np.arccos(np.clip(self.body_x[:, 2], -1.0, 1.0)) < 0.05,
             "upright": lambda: R.upright(self, lean),
             "lift_up_linear": lambda: R.lift_up_linear(self, relative_to_feet=False),
-            "feet_slip": lambda: R.feet_slip(self),
-            "feet_clearance": self._feet_clearance,
-            "collision": lambda: R.collision(self, PENALISED),
-            "torque_limits": lambda: R.torque_limits(self),
-            "rear_air": lambda: R.rear_air(self),
-            "action_rate": lambda: R.action_rate(self),
-            "action_q_diff": lambda: R.action_q_diff(self),
-            "dof_vel": lambda: R.dof_vel(self),
-            "dof_acc": lambda: R.dof_acc(self),
-            "dof_pos_limits": lambda: R.dof_pos_limits(self),
-            "foot_shift": lambda: R.foot_shift(self),
+            **self.penalty_terms(PENALISED),
+            "feet_clearance": self._feet_clearance,  # the door task's own swing profile
         }
 
     def _feet_clearance(self) -> np.ndarray:

@@ -10,33 +10,22 @@ import numpy as np
 
 from skoop.envs import rewards as R
 from skoop.envs.commands import CommandConfig, HeadingCommands
-from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm
+from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm, PenaltyWeights
 from skoop.robots import RobotSpec
-from skoop.symmetry import Axial, Field, Invariant, Joints, Named, Polar, VelocityCommand
+from skoop.symmetry import Field, Joints, Named, Polar, VelocityCommand
 
 #: bodies whose contacts the critic sees and the collision term counts
 PENALISED = ("base", "FR_thigh", "FL_thigh", "FR_calf", "FL_calf", "FR_foot", "FL_foot", "RL_calf", "RR_calf", "RL_thigh", "RR_thigh")
 
 
 @dataclass
-class StandDanceRewards:
+class StandDanceRewards(PenaltyWeights):
     """Weights (multiplied by dt in the env); 0 disables a term."""
 
     tracking_lin_vel: float = 0.8
     tracking_ang_vel: float = 0.5
     upright: float = 1.2
     lift_up_linear: float = 0.8
-    feet_slip: float = -0.4
-    feet_clearance: float = -300.0
-    collision: float = -2.0
-    torque_limits: float = -0.01
-    rear_air: float = -0.5
-    action_rate: float = -0.03
-    action_q_diff: float = -1.0
-    dof_vel: float = -1e-4
-    dof_acc: float = -2.5e-7
-    dof_pos_limits: float = -10.0
-    foot_shift: float = -50.0
 
 
 @dataclass
@@ -73,17 +62,7 @@ class StandDance(LeggedTask):
         )
 
     def privileged_terms(self) -> tuple[ObsTerm, ...]:
-        dr = self.cfg.randomization
-        return (
-            ObsTerm(Field("base_lin_vel", Polar(), 2.0), lambda t: t.base_lin_vel),
-            ObsTerm(Field("base_ang_vel", Axial(), 0.25), lambda t: t.base_ang_vel),
-            ObsTerm(Field("friction", Invariant()), lambda t: t.normalized(t.friction, dr.friction)),
-            ObsTerm(Field("restitution", Invariant()), lambda t: t.normalized(t.restitution, dr.restitution)),
-            ObsTerm(Field("joint_friction", Joints(self.robot.symmetry, signed=False)), lambda t: t.normalized(t.joint_friction, dr.joint_friction)),
-            ObsTerm(Field("com_offset", Polar()), lambda t: t.normalized(t.com_offset, dr.com_offset_xz)),
-            ObsTerm(Field("added_mass", Invariant()), lambda t: t.normalized(t.added_mass, dr.added_mass)),
-            ObsTerm(Field("contacts", Named(PENALISED)), lambda t: t.contact(PENALISED, 0.1)),
-        )
+        return self.shared_privileged_terms(PENALISED)
 
     @property
     def rear_legs(self) -> tuple[str, ...]:
@@ -98,17 +77,7 @@ class StandDance(LeggedTask):
             "tracking_ang_vel": lambda: R.tracking_ang_vel(self, lean),
             "upright": lambda: R.upright(self, lean),
             "lift_up_linear": lambda: R.lift_up_linear(self),
-            "feet_slip": lambda: R.feet_slip(self),
-            "feet_clearance": lambda: R.feet_clearance(self),
-            "collision": lambda: R.collision(self, PENALISED),
-            "torque_limits": lambda: R.torque_limits(self),
-            "rear_air": lambda: R.rear_air(self),
-            "action_rate": lambda: R.action_rate(self),
-            "action_q_diff": lambda: R.action_q_diff(self),
-            "dof_vel": lambda: R.dof_vel(self),
-            "dof_acc": lambda: R.dof_acc(self),
-            "dof_pos_limits": lambda: R.dof_pos_limits(self),
-            "foot_shift": lambda: R.foot_shift(self),
+            **self.penalty_terms(PENALISED),
         }
 
     # --- commands and their curriculum

@@ -5,8 +5,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -71,11 +69,6 @@ def test_nopred_critic_gets_the_current_latent(tmp_path):
     k = runner.alg.koopman
     with torch.no_grad():
         torch.testing.assert_close(obs["koopman_latent"], k.model.encode(k.normalizer(obs["koopman"])))
-
-
-def state_of(runner):
-    s = runner.alg.save()
-    return s
 
 
 def assert_same(a, b, path=""):

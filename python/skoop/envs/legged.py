@@ -294,7 +294,7 @@ class LeggedTask:
 
     def _randomize_at_creation(self) -> None:
         """Per-env physical parameters, fixed for the env's life (as the reference)."""
-        dr, n, m, sim = self.cfg.randomization, self.num_envs, self.model, self.sim
+        dr, n, m = self.cfg.randomization, self.num_envs, self.model
         on = dr.enabled
 
         def draw(lo_hi, shape=()):

@@ -22,9 +22,6 @@ from skoop.envs.sim import BatchedSim
 from skoop.robots import RobotSpec
 from skoop.symmetry import C2, Axial, Field, Invariant, Joints, Named, ObservationLayout, Polar, Rep, mirror_name
 
-STANCE, SWING = 0, 1
-
-
 @dataclass
 class ControlConfig:
     """Position PD inside MuJoCo: target = default + action_scale * a."""
@@ -190,6 +187,12 @@ class LeggedTask:
             ObsTerm(Field("contacts", Named(contact_bodies)), lambda t: t.contact(contact_bodies, 0.1)),
         )
 
+    def randomize_task_parameters(self) -> None:
+        """Draw per-env physical parameters of task objects (after the robot's)."""
+
+    def apply_task_parameters(self) -> None:
+        """Write them into the per-env model; derived constants follow after."""
+
     def extra_terminations(self) -> np.ndarray:
         return np.zeros(self.num_envs, dtype=bool)
 
@@ -204,7 +207,8 @@ class LeggedTask:
         return np.zeros(xy.shape[:-1])
 
     def mirror_task_state(self, src: np.ndarray, dst: np.ndarray) -> None:
-        """Write into envs `dst` the sagittal mirror of the task state of envs `src`."""
+        """Write into envs `dst` the sagittal mirror of the task state (and task
+        parameters) of envs `src`; the parameters are applied afterwards."""
 
     # ------------------------------------------------------------------ set-up
 
@@ -246,6 +250,7 @@ class LeggedTask:
         self.frame_layout = ObservationLayout(tuple(t.field for t in self._frame_terms), "frame")
         self.policy_layout = self.frame_layout.history(self.cfg.history)
         self.privileged_layout = ObservationLayout(tuple(t.field for t in self._privileged_terms), "privileged")
+        self._frame_rep = self.frame_layout.rep(C2)
         self._frame_scales = self.frame_layout.scales()
         self._frame_noise = np.concatenate([np.full(t.field.kind.dim, t.noise) for t in self._frame_terms])
         self._privileged_scales = self.privileged_layout.scales()
@@ -263,7 +268,7 @@ class LeggedTask:
         return {
             "policy": self.policy_layout.rep(group),
             "privileged": self.privileged_layout.rep(group),
-            "koopman": self.frame_layout.rep(group),
+            "koopman": self._frame_rep if group is C2 else self.frame_layout.rep(group),
             "actions": self.robot.symmetry.rep(group),
         }
 
@@ -316,6 +321,7 @@ class LeggedTask:
                 link, mass = name.split("_")[-1], nominal[name]
                 lo, hi = {"hip": (0.0, 0.1), "thigh": (max(-0.05, -mass / 2), 0.05), "calf": (max(-0.05, -mass / 2), 0.05), "foot": (max(-0.01, -mass / 2), 0.01)}.get(link, (0.0, 0.0))
                 self.link_mass_offset[:, i] = self.rng.uniform(lo, hi, n)
+        self.randomize_task_parameters()
         self._apply_physical_parameters()
 
     def _apply_physical_parameters(self) -> None:
@@ -335,6 +341,7 @@ class LeggedTask:
         sim.expand("body_ipos")[:, self.base_id] = m.body_ipos[self.base_id] + self.com_offset
         sim.expand("dof_frictionloss")[:, 6 : 6 + self.nj] = self.joint_friction
         sim.expand("dof_damping")[:, 6 : 6 + self.nj] = self.joint_damping
+        self.apply_task_parameters()
         sim.set_const()
         self._gain, self._bias = sim.expand("actuator_gainprm"), sim.expand("actuator_biasprm")
 
@@ -581,6 +588,7 @@ class LeggedTask:
         for name in ("joint_friction", "joint_damping", "kp_factor", "kd_factor"):
             getattr(self, name)[dst] = getattr(self, name)[src][:, jp]
         self.link_mass_offset[dst] = self.link_mass_offset[src][:, self.body_perm]
+        self.mirror_task_state(src, dst)  # task parameters too, before they are applied
         self._apply_physical_parameters()
         self._apply_gains(dst)
         q_src, v_src = self.sim.qpos[src].copy(), self.sim.qvel[src].copy()
@@ -594,11 +602,9 @@ class LeggedTask:
         self.gait_index[dst] = (self.gait_index[src] + 0.5) % 1.0  # left and right gait phases swap
         self.first_foot_pos[dst] = self.mirror_world_points(self.first_foot_pos[src][:, lp])
         self.prev_joint_pos[dst] = self.prev_joint_pos[src][:, jp] * js
-        self.mirror_task_state(src, dst)
         self._refresh()
         # the history holds past frames: mirror them with the frame's representation
-        rep = self.frame_layout.rep(C2)
-        self.history[dst] = rep.act(1, self.history[src])
+        self.history[dst] = self._frame_rep.act(1, self.history[src])
 
     def mirrored_state(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The sagittal mirror of simulation states (rows of qpos, qvel)."""

@@ -18,12 +18,6 @@ def rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return rotate(conj, v)
 
 
-def yaw(q: np.ndarray) -> np.ndarray:
-    """Heading of the body x axis in the world x-y plane."""
-    fwd = rotate(q, np.broadcast_to([1.0, 0.0, 0.0], q.shape[:-1] + (3,)))
-    return np.arctan2(fwd[..., 1], fwd[..., 0])
-
-
 def from_euler(roll: np.ndarray, pitch: np.ndarray, yaw_: np.ndarray) -> np.ndarray:
     """Quaternion of intrinsic z-y-x (yaw, pitch, roll) Euler angles."""
     cr, sr = np.cos(roll / 2), np.sin(roll / 2)

@@ -104,29 +104,21 @@ class PushDoor(LeggedTask):
         self.spawn_x = np.zeros(n)
         self.successes: list[bool] = []
 
-    def _randomize_at_creation(self) -> None:
-        super()._randomize_at_creation()
+    def randomize_task_parameters(self) -> None:
         d, n = self.cfg.door, self.num_envs
         on = self.cfg.randomization.enabled
         draw = lambda lo_hi: self.rng.uniform(*lo_hi, n) if on else np.full(n, sum(lo_hi) / 2)  # noqa: E731
         self.door_density = draw(d.density)
         self.hinge_friction = draw(d.hinge_friction)
         self.hinge_damping = draw(d.hinge_damping)
-        self._apply_door_parameters()
 
-    def _apply_physical_parameters(self) -> None:
-        super()._apply_physical_parameters()
-        if hasattr(self, "door_density"):
-            self._apply_door_parameters()
-
-    def _apply_door_parameters(self) -> None:
+    def apply_task_parameters(self) -> None:
         sim, (a, b, c) = self.sim, PANEL
         mass = self.door_density * a * b * c
         sim.expand("body_mass")[:, self.panel_id] = mass
         sim.expand("body_inertia")[:, self.panel_id] = np.stack(box_inertia(mass, a, b, c), axis=1)
         sim.expand("dof_frictionloss")[:, self.hinge_dof] = self.hinge_friction
         sim.expand("dof_damping")[:, self.hinge_dof] = self.hinge_damping
-        sim.set_const()
 
     # --- reset: door placement, hinge angle, the door features the policy gets
 
@@ -242,5 +234,4 @@ class PushDoor(LeggedTask):
             getattr(self, name)[dst] = getattr(self, name)[src] * flip
         for name in ("door_density", "hinge_friction", "hinge_damping", "spawn_x"):
             getattr(self, name)[dst] = getattr(self, name)[src]
-        self._apply_door_parameters()
         self._place_door(np.concatenate([src, dst]))

@@ -4,12 +4,13 @@ import numpy as np
 
 from skoop._native import Representation
 from skoop.bench import common, native
+from skoop.bench.common import stand_dance_reps
 
 
-def test_quadruped_frame_reflection_is_an_involution_that_swaps_legs():
-    perm, signs = native.quadruped_frame_perm()
-    assert len(perm) == 47
-    rep = Representation.signed_perm(perm, signs)
+def test_the_benchmarked_reflection_is_the_stand_dance_frame():
+    obs, _ = stand_dance_reps(1)
+    assert obs.dim == 47
+    rep = Representation(obs.matrix(1))
     np.testing.assert_array_equal(rep.compose(rep).matrix(), np.eye(47))
     x = np.arange(47.0)
     y = rep.apply(x)
@@ -17,6 +18,7 @@ def test_quadruped_frame_reflection_is_an_involution_that_swaps_legs():
     assert y[6] == 6.0  # command v_x is unchanged
     assert y[9] == -12.0 and y[12] == -9.0  # FL hip <-> FR hip, negated
     assert (y[45], y[46]) == (46.0, 45.0)  # rear-leg clocks swap
+    assert stand_dance_reps(3)[0].dim == 141
 
 
 def test_numpy_controllability_baseline_is_right():

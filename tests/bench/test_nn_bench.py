@@ -3,6 +3,7 @@
 import torch
 
 from skoop.bench import nn as bench_nn
+from skoop.bench.common import stand_dance_reps
 
 
 def test_plain_mlp_has_the_widths_asked_for():
@@ -12,7 +13,7 @@ def test_plain_mlp_has_the_widths_asked_for():
 
 
 def test_stand_dance_reps_have_the_task_dimensions():
-    obs, act = bench_nn.stand_dance_reps(3)
+    obs, act = stand_dance_reps(3)
     assert (obs.dim, act.dim) == (141, 12)
 
 

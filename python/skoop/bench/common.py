@@ -9,6 +9,8 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from skoop.symmetry import C2, Field, Joints, Named, ObservationLayout, Polar, Rep, VelocityCommand
+
 
 @dataclass
 class Result:
@@ -31,6 +33,26 @@ def median_time(fn: Callable[[], object], repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def stand_dance_reps(frames: int) -> tuple[Rep, Rep]:
+    """The stand-dance observation history's and the actions' representations
+    (the frame of TASKS.md), as realistic data for the benchmarks."""
+    from skoop.robots import CYBERDOG2
+
+    j = Joints(CYBERDOG2.symmetry)
+    frame = ObservationLayout(
+        (
+            Field("projected_gravity", Polar()),
+            Field("projected_forward", Polar()),
+            Field("commands", VelocityCommand()),
+            Field("joint_pos", j),
+            Field("joint_vel", j),
+            Field("last_action", j),
+            Field("rear_clock", Named(("RL", "RR"))),
+        )
+    )
+    return frame.history(frames).rep(C2), CYBERDOG2.symmetry.rep(C2)
 
 
 def paired_median_times(a: Callable[[], object], b: Callable[[], object], repeats: int) -> tuple[float, float]:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skoop.bench.common import Result
-from skoop.envs import make_task, task_config
+from skoop.envs import LeggedTask, make_task, task_config
 from skoop.envs.sim import BatchedSim
 
 
@@ -29,6 +29,22 @@ class Sizes:
     @classmethod
     def quick(cls) -> Sizes:
         return cls(num_envs=(32,), steps=20)
+
+
+def raw_physics_seconds(task: LeggedTask, actions: np.ndarray, threads: int) -> float:
+    """Seconds per policy step of the task's scene stepped by mujoco.batch alone
+    (decimation sub-steps, same threads) from the task's current state, with
+    the position targets of `actions` (steps, num_envs, joints): the ceiling."""
+    sim = BatchedSim(task.model, task.num_envs, threads)
+    sim.set_state(np.arange(task.num_envs), task.sim.qpos.copy(), task.sim.qvel.copy())
+    targets = task.default_q + task.robot.action_scale * actions
+    nstep = task.cfg.control.decimation
+    sim.batch.step(nstep=nstep)
+    t0 = time.perf_counter()
+    for q in targets:
+        sim.ctrl[:] = q
+        sim.batch.step(nstep=nstep)
+    return (time.perf_counter() - t0) / len(actions)
 
 
 def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
@@ -45,16 +61,7 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
             task.step(a)
         t_env = (time.perf_counter() - t0) / sizes.steps
 
-        sim = BatchedSim(task.model, n, threads)
-        sim.set_state(np.arange(n), task.sim.qpos.copy(), task.sim.qvel.copy())
-        decimation = task.cfg.control.decimation
-        controls = task.default_q + task.robot.action_scale * actions[:, :, None, :].repeat(decimation, axis=2)
-        sim.batch.step(nstep=decimation)
-        t0 = time.perf_counter()
-        for c in controls:
-            sim.ctrl[:] = c[:, 0]
-            sim.batch.step(nstep=decimation)
-        t_raw = (time.perf_counter() - t0) / sizes.steps
+        t_raw = raw_physics_seconds(task, actions, threads)
         fraction = t_raw / t_env
         results.append(
             Result(

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skoop import _native
-from skoop.bench.common import Result, median_time
+from skoop.bench.common import Result, median_time, stand_dance_reps
 
 
 @dataclass(frozen=True)
@@ -28,7 +28,7 @@ class Sizes:
     action_dim: int = 12
     replay_capacity: int = 1_000_000
     horizon: int = 5
-    mirror_dim: int = 141
+    mirror_frames: int = 3  # 3 x 47 = 141, the stand-dance actor input
     latent_dim: int = 141
     repeats: int = 7
 
@@ -139,38 +139,12 @@ def bench_replay_insert(s: Sizes, rng: np.random.Generator) -> Result:
     )
 
 
-def quadruped_frame_perm() -> tuple[np.ndarray, np.ndarray]:
-    """The sagittal reflection of one 47-dim stand-dance observation frame (TASKS.md)."""
-    joint_perm = np.array([3, 4, 5, 0, 1, 2, 9, 10, 11, 6, 7, 8])
-    joint_sign = np.tile([-1.0, 1.0, 1.0], 4)
-    perm, sign = [], []
-
-    def block(p, sg) -> None:
-        off = len(perm)
-        perm.extend(off + np.asarray(p))
-        sign.extend(sg)
-
-    block([0, 1, 2], [1, -1, 1])  # projected gravity (polar)
-    block([0, 1, 2], [1, -1, 1])  # projected forward vector (polar)
-    block([0, 1, 2], [1, -1, -1])  # commands v_x, v_y, w_z
-    for _ in range(3):  # q, dq, previous action
-        block(joint_perm, joint_sign)
-    block([1, 0], [1, 1])  # rear-leg clocks RL <-> RR
-    return np.array(perm, dtype=np.int64), np.array(sign)
-
-
 def bench_mirror(s: Sizes, rng: np.random.Generator) -> Result:
     rows = s.num_envs * s.steps_per_iteration
-    frame_perm, frame_sign = quadruped_frame_perm()
-    frames = -(-s.mirror_dim // len(frame_perm))
-    perm = np.concatenate([frame_perm + i * len(frame_perm) for i in range(frames)])[: s.mirror_dim]
-    sign = np.tile(frame_sign, frames)[: s.mirror_dim]
-    if s.mirror_dim % len(frame_perm):  # a partial frame: fall back to identity on it
-        tail = np.arange(s.mirror_dim)
-        keep = perm < s.mirror_dim
-        perm, sign = np.where(keep, perm, tail), np.where(keep, sign, 1.0)
-    rep = _native.Representation.signed_perm(perm, sign)
-    x = rng.standard_normal((rows, s.mirror_dim), dtype=np.float32)
+    rep = stand_dance_reps(s.mirror_frames)[0].native(1)
+    perm, sign = rep.perm, rep.signs
+    dim = len(perm)
+    x = rng.standard_normal((rows, dim), dtype=np.float32)
     out = np.empty_like(x)
     sign32 = sign.astype(np.float32)
 
@@ -181,7 +155,7 @@ def bench_mirror(s: Sizes, rng: np.random.Generator) -> Result:
     t_copy_new = median_time(lambda: x.copy(), s.repeats)
     gbps = lambda t: x.nbytes / t / 1e9  # noqa: E731 - bytes of x mirrored per second
     return Result(
-        case=f"mirror ({rows}, {s.mirror_dim}) float32 by a signed permutation",
+        case=f"mirror ({rows}, {dim}) float32 by a signed permutation (stand-dance observations)",
         time_s=t_into,
         baselines_s={
             "numpy x[:, perm] * signs": t_fancy,

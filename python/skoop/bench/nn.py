@@ -14,10 +14,9 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from skoop.bench.common import Result, paired_median_times
+from skoop.bench.common import Result, paired_median_times, stand_dance_reps
 from skoop.nn import EquivariantMLP, InvariantMLP
 from skoop.nn.equivariant import ACTIVATIONS
-from skoop.symmetry import C2, Field, Joints, JointSymmetry, Named, ObservationLayout, Polar, VelocityCommand
 
 
 @dataclass(frozen=True)
@@ -30,24 +29,6 @@ class Sizes:
     @classmethod
     def quick(cls) -> Sizes:
         return cls(batch=512, hidden=(64, 32), repeats=3)
-
-
-def stand_dance_reps(frames: int):
-    """Observation and action representations of the stand-dance task (TASKS.md)."""
-    joints = JointSymmetry.from_names([f"{leg}_{j}" for leg in ("FL", "FR", "RL", "RR") for j in ("hip", "thigh", "calf")])
-    j = Joints(joints)
-    frame = ObservationLayout(
-        (
-            Field("projected_gravity", Polar()),
-            Field("projected_forward", Polar()),
-            Field("commands", VelocityCommand()),
-            Field("joint_pos", j),
-            Field("joint_vel", j),
-            Field("last_action", j),
-            Field("rear_clock", Named(("RL", "RR"))),
-        )
-    )
-    return frame.history(frames).rep(C2), joints.rep(C2)
 
 
 def plain_mlp(inputs: int, outputs: int, hidden: tuple[int, ...], activation: str = "elu") -> nn.Sequential:

@@ -8,6 +8,7 @@ The paper's ratios on an A100 with Isaac Gym: ppo-eqic 1.135x ppo, skoop 1.34x.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import tempfile
 import time
@@ -19,7 +20,8 @@ import numpy as np
 import torch
 
 from skoop.bench.common import Result
-from skoop.envs.sim import BatchedSim
+from skoop.bench.env import raw_physics_seconds
+from skoop.envs import make_task, task_config
 from skoop.rl.config import apply_overrides, default_config
 from skoop.rl.train import build
 
@@ -80,20 +82,9 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
             )
         )
     # the ceiling: the same scene stepped by MuJoCo alone
-    cfg = default_config(sizes.task, "ppo")
-    cfg.env.num_envs = sizes.num_envs
-    from skoop.envs import make_task
-
-    task = make_task(sizes.task, cfg.env)
-    sim = BatchedSim(task.model, sizes.num_envs, threads)
-    sim.set_state(np.arange(sizes.num_envs), task.sim.qpos.copy(), task.sim.qvel.copy())
-    target = task.default_q + 0.25 * np.random.default_rng(seed).uniform(-0.3, 0.3, (sizes.num_envs, task.nj))
-    sim.ctrl[:] = target
-    sim.batch.step(nstep=4)
-    t0 = time.perf_counter()
-    for _ in range(50):
-        sim.batch.step(nstep=4)
-    raw = sizes.num_envs * 50 / (time.perf_counter() - t0)
+    task = make_task(sizes.task, dataclasses.replace(task_config(sizes.task), num_envs=sizes.num_envs, seed=seed, sim_threads=threads))
+    actions = np.random.default_rng(seed).uniform(-0.3, 0.3, (50, sizes.num_envs, task.nj))
+    raw = sizes.num_envs / raw_physics_seconds(task, actions, threads)
     results.append(
         Result(
             case=f"ppo rollout env-steps/s vs raw physics, {sizes.num_envs} envs ({torch.get_num_threads()} torch thread(s))",

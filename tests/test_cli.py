@@ -8,6 +8,8 @@ import pytest
 
 from skoop import cli
 
+from .rl.tiny import TINY
+
 
 def test_info_reports_versions_and_the_native_core(capsys):
     assert cli.main(["info"]) == 0
@@ -50,8 +52,6 @@ def test_module_entry_point():
     assert done.returncode == 0, done.stderr
 
 
-TINY = ["ppo.num_steps_per_env=8", "ppo.num_mini_batches=2", "ppo.num_learning_epochs=1", "model.hidden_dims=16,16",
-        "koopman.hidden_dims=16,16", "koopman.batch_size=32", "koopman.minibatches_per_iteration=2", "koopman.replay_capacity=800"]
 
 
 def test_train_then_export(tmp_path, capsys):

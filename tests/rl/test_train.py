@@ -14,17 +14,8 @@ from skoop.rl.config import VARIANTS, apply_overrides, default_config
 from skoop.rl.runner import rsl_rl_config
 from skoop.rl.train import EXIT_DIVERGED, EXIT_INTERRUPTED, build, latest_checkpoint, load_config, train
 
-TINY = [
-    "num_envs=8",
-    "ppo.num_steps_per_env=8",
-    "ppo.num_mini_batches=2",
-    "ppo.num_learning_epochs=1",
-    "model.hidden_dims=16,16",
-    "koopman.hidden_dims=16,16",
-    "koopman.batch_size=32",
-    "koopman.minibatches_per_iteration=2",
-    "koopman.replay_capacity=800",
-]
+from .tiny import TINY
+
 
 
 def tiny(task="stand-dance", algo="skoop", *extra, run_dir=None):

@@ -20,21 +20,24 @@ TASKS: dict[str, tuple[type[LeggedTask], type[LeggedConfig]]] = {
 }
 
 
-def task_config(name: str) -> LeggedConfig:
-    """The default configuration of task `name`."""
+def task_entry(name: str) -> tuple[type[LeggedTask], type[LeggedConfig]]:
+    """The task class and its config class, or a KeyError naming the known tasks."""
     if name not in TASKS:
         raise KeyError(f"unknown task {name!r}; known tasks: {sorted(TASKS)}")
-    return TASKS[name][1]()
+    return TASKS[name]
+
+
+def task_config(name: str) -> LeggedConfig:
+    """The default configuration of task `name`."""
+    return task_entry(name)[1]()
 
 
 def make_task(name: str, cfg: LeggedConfig | None = None, robot: str = "cyberdog2") -> LeggedTask:
-    cls, cfg_cls = TASKS[name] if name in TASKS else (None, None)
-    if cls is None:
-        raise KeyError(f"unknown task {name!r}; known tasks: {sorted(TASKS)}")
+    cls, cfg_cls = task_entry(name)
     cfg = cfg if cfg is not None else cfg_cls()
     if not isinstance(cfg, cfg_cls):
         raise TypeError(f"task {name!r} needs a {cfg_cls.__name__}, got {type(cfg).__name__}")
     return cls(cfg, get_robot(robot))
 
 
-__all__ = ["TASKS", "LeggedConfig", "LeggedTask", "RslRlVecEnv", "make_task", "task_config"]
+__all__ = ["TASKS", "LeggedConfig", "LeggedTask", "RslRlVecEnv", "make_task", "task_config", "task_entry"]

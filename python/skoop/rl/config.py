@@ -13,7 +13,7 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from skoop.envs import TASKS, LeggedConfig, task_config
+from skoop.envs import LeggedConfig, task_config, task_entry
 from skoop.koopman import KoopmanConfig
 
 
@@ -97,14 +97,13 @@ class TrainConfig:
 
 def default_config(task: str = "stand-dance", algo: str = "skoop") -> TrainConfig:
     """The variant's configuration with the reference's per-task learning rate and widths."""
-    if task not in TASKS:
-        raise KeyError(f"unknown task {task!r}; known tasks: {sorted(TASKS)}")
+    env = task_config(task)
     if algo not in VARIANTS:
         raise KeyError(f"unknown algorithm {algo!r}; variants: {sorted(VARIANTS)}")
     family = "ppo" if algo == "ppo" else "ppo-eqic" if algo == "ppo-eqic" else "skoop"
     lr, hidden = REFERENCE_PPO[(task, family)]
     v = VARIANTS[algo]
-    cfg = TrainConfig(task=task, algo=algo, env=task_config(task), ppo=PPOConfig(learning_rate=lr), model=ModelConfig(hidden_dims=hidden))
+    cfg = TrainConfig(task=task, algo=algo, env=env, ppo=PPOConfig(learning_rate=lr), model=ModelConfig(hidden_dims=hidden))
     if v.koopman is not None:
         cfg.koopman = KoopmanConfig(kind=v.koopman)
     # The small CPU default starts the penalties at 0.1 x their weight (the spec:
@@ -227,5 +226,5 @@ def from_dict(data: dict) -> TrainConfig:
     data = dict(data)
     env = data.pop("env")
     cfg = _from_dict(TrainConfig, data)
-    cfg.env = _from_dict(TASKS[cfg.task][1], env)
+    cfg.env = _from_dict(task_entry(cfg.task)[1], env)
     return cfg

@@ -105,6 +105,98 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pair(text: str) -> tuple[int, int]:
+    try:
+        a, b = (int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected START,END in steps, got {text!r}") from None
+    return a, b
+
+
+def _list(kind):
+    def parse(text: str) -> list:
+        try:
+            return [kind(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}") from None
+
+    return parse
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """Success rate, TTC, CoT and SI (push-door); return, tracking and gait (others)."""
+    from pathlib import Path
+
+    from skoop.eval.evaluate import evaluate, format_result
+
+    result = evaluate(
+        Path(args.run_dir), side=args.side, ood=args.ood, episodes=args.episodes, num_envs=args.num_envs,
+        seed=args.seed, overrides=args.overrides, gait_window=args.gait_window,
+    )
+    if args.json:
+        import json
+
+        print(json.dumps(result, indent=2, default=str))
+    else:
+        print(format_result(result))
+    print(f"saved in {Path(args.run_dir) / 'eval'}")
+    return 0
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from skoop.eval.analyze import analyze, format_result
+
+    result = analyze(Path(args.run_dir), episodes=args.episodes, num_envs=args.num_envs, seed=args.seed, rtol=args.rtol)
+    print(format_result(result))
+    print(f"saved in {Path(args.run_dir) / 'eval'} (analyze.json, eigenvalues.png)")
+    return 0
+
+
+def cmd_sim2sim(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from skoop.eval.sim2sim import sim2sim, format_result
+
+    result = sim2sim(Path(args.run_dir), num_envs=args.num_envs, seconds=args.seconds, simulations=tuple(args.simulations), conditions=args.conditions, seed=args.seed)
+    print(format_result(result))
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from skoop.eval.sweep import sweep
+
+    out = Path(args.out) if args.out else Path("runs") / "sweep" / args.task
+    return sweep(args.task, args.algos, args.seeds, out, args.iterations, args.num_envs, args.jobs, args.overrides)
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from skoop.eval.report import report
+
+    path = report([Path(r) for r in args.runs], Path(args.out))
+    print(f"wrote {path} (and its plots)")
+    return 0
+
+
+def cmd_play(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from skoop.eval.play import RenderingUnavailable, play
+
+    try:
+        path = play(Path(args.run_dir), side=args.side, video=Path(args.video) if args.video else None, seconds=args.seconds, width=args.width, height=args.height, seed=args.seed)
+    except RenderingUnavailable as e:
+        print(f"skoop play: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="skoop", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -142,6 +234,61 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--out", help="output directory (default RUN_DIR/exported)")
     p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("eval", help="evaluate a run: success, TTC, CoT, SI (push-door); return, tracking, gait (others)")
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--side", default="both", choices=["right", "left", "both"], help="the training task (right door / right turn), its mirror, or both (default; gives the SI)")
+    p.add_argument("--ood", action="store_true", help="initial roll, pitch and yaw each + U(+-15 deg)")
+    p.add_argument("--episodes", type=int, default=64, help="episodes per side (rounded up to a multiple of the envs)")
+    p.add_argument("--num-envs", type=int, default=32, dest="num_envs")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--gait-window", type=_pair, default=(100, 500), dest="gait_window", metavar="START,END", help="stand-dance steady-state window in steps")
+    p.add_argument("--json", action="store_true", help="print the full result as JSON")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="settings of the evaluation env, e.g. env.episode_length_s=40")
+    p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser("analyze", help="the Koopman model: spectrum, controllability, prediction errors, invariant-mode ablation")
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--episodes", type=int, default=16, help="episodes recorded per side")
+    p.add_argument("--num-envs", type=int, default=16, dest="num_envs")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rtol", type=float, help="relative rank tolerance of C (default: numpy's rule)")
+    p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser("sim2sim", help="command-tracking robustness grid in the training and a different simulation")
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--num-envs", type=int, default=16, dest="num_envs")
+    p.add_argument("--seconds", type=float, default=40.0, help="episode length (the heading turns every 10 s)")
+    p.add_argument("--simulations", type=_list(str), default=["training", "different"], help="training,different")
+    p.add_argument("--conditions", type=_list(str), help="a subset of the grid, e.g. 'nominal,friction 0.4'")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_sim2sim)
+
+    p = sub.add_parser("sweep", help="train variants x seeds as parallel processes (resumable)")
+    p.add_argument("--task", required=True)
+    p.add_argument("--algos", type=_list(str), required=True, help="comma-separated variants, e.g. ppo,ppo-eqic,skoop")
+    p.add_argument("--seeds", type=_list(int), required=True, help="comma-separated seeds, e.g. 0,1,2")
+    p.add_argument("--iterations", type=int, default=100, help="total iterations of each run")
+    p.add_argument("--num-envs", type=int, dest="num_envs")
+    p.add_argument("--jobs", type=int, default=0, help="parallel runs (default: one per core)")
+    p.add_argument("--out", help="sweep directory (default runs/sweep/<task>)")
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="settings for every run")
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("report", help="Markdown tables (mean +- std over seeds) and PNG plots from runs")
+    p.add_argument("runs", nargs="+", metavar="RUNS", help="run directories or directories above them")
+    p.add_argument("--out", required=True, help="output directory")
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("play", help="render a rollout of the policy to MP4 or GIF (offscreen OpenGL)")
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--side", default="right", choices=["right", "left"])
+    p.add_argument("--video", help="output .mp4 or .gif (default RUN_DIR/eval/play_<side>.mp4)")
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=cmd_play)
 
     p = sub.add_parser("check-symmetry", help="check a task's declared mirror symmetry on the real simulation")
     p.add_argument("--task", required=True, help="task name, e.g. stand-dance")

@@ -26,7 +26,9 @@ class CommandConfig:
     curriculum_limit: float = 1.0  # |v| never beyond this
     curriculum_threshold: float = 0.8  # fraction of the tracking reward's weight
     grow_lateral: bool = False  # the reference also grows the v_y range; off by default
-    fixed: tuple[float, float, float] | None = None  # evaluation: v_x, v_y, heading offset
+    # evaluation: v_x, v_y and a heading offset, added to the current heading at
+    # a reset and to the previous target at each resample (a turn every resample_s)
+    fixed: tuple[float, float, float] | None = None
 
 
 class HeadingCommands:
@@ -37,11 +39,12 @@ class HeadingCommands:
         self.values = np.zeros((num_envs, 3))  # v_x, v_y, heading target
         self.timer = np.zeros(num_envs)
 
-    def sample(self, ids: np.ndarray, heading: np.ndarray) -> None:
+    def sample(self, ids: np.ndarray, heading: np.ndarray, at_reset: bool = True) -> None:
         k = len(ids)
         if self.cfg.fixed is not None:
             vx, vy, off = self.cfg.fixed
-            self.values[ids] = np.column_stack([np.full(k, vx), np.full(k, vy), wrap_to_pi(heading[ids] + off)])
+            base = heading[ids] if at_reset else self.values[ids, 2]
+            self.values[ids] = np.column_stack([np.full(k, vx), np.full(k, vy), wrap_to_pi(base + off)])
         else:
             vx = np.round(self.rng.uniform(*self.v_x_range, k) / self.cfg.v_x_step) * self.cfg.v_x_step
             vy = self.rng.uniform(*self.v_y_range, k)
@@ -54,7 +57,7 @@ class HeadingCommands:
         self.timer += self.dt
         due = np.flatnonzero(self.timer >= self.cfg.resample_s)
         if len(due):
-            self.sample(due, heading)
+            self.sample(due, heading, at_reset=False)
 
     def yaw_rate(self, heading: np.ndarray) -> np.ndarray:
         return np.clip(0.5 * wrap_to_pi(self.values[:, 2] - heading), -np.pi / 4, np.pi / 4) * 2.0

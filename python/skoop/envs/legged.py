@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
+from typing import Literal
 
 import mujoco
 import numpy as np
@@ -84,6 +85,36 @@ class PenaltyWeights:
 
 
 @dataclass
+class PhysicsConfig:
+    """Overrides of the robot model's simulator options (None: keep the model's).
+    Sim-to-sim tests use them for a deliberately different simulation; with a
+    new timestep, set control.decimation (and the lags) to keep the policy rate."""
+
+    timestep: float | None = None
+    integrator: Literal["Euler", "RK4", "implicit", "implicitfast"] | None = None
+    cone: Literal["pyramidal", "elliptic"] | None = None
+    solver: Literal["PGS", "CG", "Newton"] | None = None
+    iterations: int | None = None
+    ls_iterations: int | None = None
+    impratio: float | None = None
+    noslip_iterations: int | None = None
+
+    def apply(self, model: mujoco.MjModel) -> None:
+        enums = {"integrator": (mujoco.mjtIntegrator, "mjINT_"), "cone": (mujoco.mjtCone, "mjCONE_"), "solver": (mujoco.mjtSolver, "mjSOL_")}
+        for name, value in vars(self).items():
+            if value is None:
+                continue
+            if name in enums:
+                enum, prefix = enums[name]
+                if not hasattr(enum, prefix + str(value).upper()):
+                    raise ValueError(f"physics.{name}={value!r} is not a MuJoCo {name}")
+                value = getattr(enum, prefix + str(value).upper())
+            elif value <= 0 and name != "noslip_iterations":
+                raise ValueError(f"physics.{name} must be positive, got {value}")
+            setattr(model.opt, name, value)
+
+
+@dataclass
 class LeggedConfig:
     num_envs: int = 64
     seed: int = 0
@@ -102,6 +133,13 @@ class LeggedConfig:
     added_mass: float | None = None
     push_velocity: float | None = None
     armature: float | None = None
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+
+    def mirrored(self) -> LeggedConfig:
+        """The configuration of the mirrored task (its sagittal mirror image):
+        the same here, where every distribution is symmetric; tasks with a
+        handed setting (a door side, fixed commands) flip it."""
+        return replace(self)
 
 
 @dataclass(frozen=True)
@@ -125,6 +163,7 @@ class LeggedTask:
         spec = robot.spec()
         self.build_scene(spec)
         self.model = spec.compile()
+        cfg.physics.apply(self.model)
         if cfg.armature is not None:
             self.model.dof_armature[6 : 6 + robot.num_joints] = cfg.armature
         self.num_envs = cfg.num_envs
@@ -195,6 +234,25 @@ class LeggedTask:
 
     def extra_terminations(self) -> np.ndarray:
         return np.zeros(self.num_envs, dtype=bool)
+
+    def step_metrics(self) -> dict[str, np.ndarray]:
+        """Per-step quantities whose episode mean is an evaluation outcome.
+        Here: the mechanical power sum |tau . qdot| (W), for the cost of transport."""
+        return {"power": np.abs(self.torques * self.joint_vel).sum(axis=1)}
+
+    def episode_outcomes(self, ids: np.ndarray) -> dict[str, np.ndarray]:
+        """What evaluation records of each ending episode (envs `ids`, before
+        their reset); tasks add their own (success, ...)."""
+        steps = self.episode_step[ids]
+        out = {
+            "length": steps.astype(np.float64),
+            "return": self.episode_reward[ids].copy(),
+            "travel": self.base_pos[ids, 0] - self.start_pos[ids, 0],
+            "mass": self.robot_mass[ids].copy(),
+        }
+        for name, sums in self.metric_sums.items():
+            out[f"mean_{name}"] = sums[ids] / np.maximum(steps, 1)
+        return out
 
     def initial_base_height(self) -> float:
         return self.sit_height
@@ -285,6 +343,10 @@ class LeggedTask:
         self.history = np.zeros((n, self.cfg.history, self.frame_layout.dim))
         self.episode_sums = {k: np.zeros(n) for k in self.reward_weights}
         self.episode_reward = np.zeros(n)
+        self.start_pos = np.zeros((n, 3))  # base position at the episode's start
+        self.metric_sums: dict[str, np.ndarray] = {}  # filled by the first step
+        #: the episodes that ended in the last step: {"ids": env ids, outcome name: values}
+        self.finished: dict[str, np.ndarray] = {"ids": np.zeros(0, dtype=np.int64)}
         self.common_step = 0
         self.curriculum_scale = self.cfg.reward_curriculum.initial if self._curriculum_on else 1.0
         self.kp_factor = np.ones((n, nj))
@@ -338,6 +400,7 @@ class LeggedTask:
         for i, name in enumerate(self.contact_names):
             mass[:, m.body(name).id] = m.body(name).mass[0] + self.link_mass_offset[:, i]
         mass[:, self.base_id] += self.added_mass
+        self.robot_mass = mass[:, m.body_rootid == self.base_id].sum(axis=1)
         sim.expand("body_ipos")[:, self.base_id] = m.body_ipos[self.base_id] + self.com_offset
         sim.expand("dof_frictionloss")[:, 6 : 6 + self.nj] = self.joint_friction
         sim.expand("dof_damping")[:, 6 : 6 + self.nj] = self.joint_damping
@@ -383,6 +446,9 @@ class LeggedTask:
         for s in self.episode_sums.values():
             s[ids] = 0.0
         self.episode_reward[ids] = 0.0
+        for s in self.metric_sums.values():
+            s[ids] = 0.0
+        self.start_pos[ids] = self.base_pos[ids]
         self.prev_joint_pos[ids] = self.joint_pos[ids]
         self.first_foot_pos[ids] = self.foot_pos[ids]
         self.reset_task(ids)
@@ -451,6 +517,8 @@ class LeggedTask:
         self.gait_index = (self.gait_index + self.dt * self.gait_frequency) % 1.0
         self._refresh()
         self.pre_reward_update()
+        for name, value in self.step_metrics().items():
+            self.metric_sums.setdefault(name, np.zeros(self.num_envs))[:] += value
         rewards = self._compute_rewards()
         time_outs = self.episode_step >= self.max_episode_length
         terminated = self._terminations()
@@ -515,6 +583,7 @@ class LeggedTask:
 
     def _handle_resets(self, ids: np.ndarray) -> dict:
         log: dict[str, float] = {}
+        self.finished = {"ids": ids, **self.episode_outcomes(ids)}
         if len(ids):
             steps = np.maximum(self.episode_step[ids], 1)
             for name, sums in self.episode_sums.items():
@@ -601,6 +670,9 @@ class LeggedTask:
         self.episode_step[dst] = self.episode_step[src]
         self.gait_index[dst] = (self.gait_index[src] + 0.5) % 1.0  # left and right gait phases swap
         self.first_foot_pos[dst] = self.mirror_world_points(self.first_foot_pos[src][:, lp])
+        self.start_pos[dst] = self.mirror_world_points(self.start_pos[src])
+        for sums in self.metric_sums.values():
+            sums[dst] = sums[src]
         self.prev_joint_pos[dst] = self.prev_joint_pos[src][:, jp] * js
         self._refresh()
         # the history holds past frames: mirror them with the frame's representation
@@ -640,8 +712,15 @@ class LeggedTask:
 
 
 def add_floor(spec: mujoco.MjSpec, friction: float = 1.0) -> None:
-    """A ground plane that collides with the robot only (contype 1, conaffinity 2)."""
+    """A ground plane that collides with the robot only (contype 1, conaffinity 2),
+    with a checker texture so that motion shows in rendered videos."""
+    spec.add_texture(
+        name="floor_checker", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.25, 0.3, 0.35], rgb2=[0.15, 0.18, 0.22], width=256, height=256, mark=mujoco.mjtMark.mjMARK_EDGE, markrgb=[0.6, 0.6, 0.6],
+    )
+    material = spec.add_material(name="floor", texrepeat=[2, 2], texuniform=True, reflectance=0.1)
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor_checker"
     spec.worldbody.add_geom(
-        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=1, conaffinity=2, friction=[friction, 0.005, 0.0001]
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=1, conaffinity=2, friction=[friction, 0.005, 0.0001], material="floor"
     )
     spec.worldbody.add_light(pos=[0, 0, 3], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)

@@ -37,10 +37,16 @@ def load_actor(run_dir: Path, checkpoint: Path | None = None) -> tuple[MLPModel,
     with contextlib.redirect_stdout(io.StringIO()):
         actor = actor_class(obs, rc["obs_groups"], "actor", task.nj, **actor_cfg)
     path = checkpoint or latest_checkpoint(run_dir)
-    state = torch.load(path, weights_only=False, map_location="cpu")
-    actor.load_state_dict(state["alg"]["actor_state_dict"])
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        state = torch.load(path, weights_only=False, map_location="cpu")
+        actor_state = state["alg"]["actor_state_dict"]
+    except Exception as e:  # truncated or foreign files raise many kinds of errors
+        raise ValueError(f"checkpoint {path} is corrupt or not a skoop checkpoint ({type(e).__name__}: {e})") from None
+    actor.load_state_dict(actor_state)
     actor.eval()
-    return actor, task, {"cfg": cfg, "checkpoint": path.name, "iteration": state["iter"]}
+    return actor, task, {"cfg": cfg, "checkpoint": path.name, "iteration": state["iter"], "state": state}
 
 
 def export(run_dir: Path, out_dir: Path | None = None) -> tuple[Path, Path]:

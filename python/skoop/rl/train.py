@@ -87,6 +87,17 @@ def latest_checkpoint(run_dir: Path) -> Path:
     return run_dir / name
 
 
+def checkpointed_iterations(run_dir: Path) -> int:
+    """Iterations a run has completed and checkpointed (0 without a readable latest.pt)."""
+    pointer = run_dir / "latest.pt"
+    if not pointer.is_file():
+        return 0
+    try:
+        return int(torch.load(pointer, weights_only=False)["iter"]) + 1
+    except Exception:
+        return 0
+
+
 def train(cfg: TrainConfig, resume: Path | None = None) -> int:
     """Train (or resume) and return the process exit code."""
     run_dir = resume or Path(cfg.run_dir or default_run_dir(cfg))

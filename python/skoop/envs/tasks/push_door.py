@@ -10,7 +10,7 @@ the symmetry check can pair one with the other.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import mujoco
@@ -63,6 +63,17 @@ class PushDoorConfig(LeggedConfig):
     upright_lean: float = 0.2
     move_after_steps: int = 80  # forward progress counts, and front feet may not touch, after this
 
+    def mirrored(self) -> PushDoorConfig:
+        """The mirrored task: the door on the other side."""
+        return replace(self, door=replace(self.door, side="left" if self.door.side == "right" else "right"))
+
+
+def door_success(travel: np.ndarray, hinge_angle: np.ndarray, episode_length: np.ndarray) -> np.ndarray:
+    """TASKS.md's success rule: ((forward travel > 2 m and hinge > pi/3) or
+    hinge > pi/2 - 0.1) and more than 150 steps."""
+    opened = ((travel > 2.0) & (hinge_angle > np.pi / 3)) | (hinge_angle > np.pi / 2 - 0.1)
+    return opened & (episode_length > 150)
+
 
 class PushDoor(LeggedTask):
     cfg: PushDoorConfig
@@ -101,7 +112,7 @@ class PushDoor(LeggedTask):
         self.door_root = np.zeros((n, 3))
         self.door_corner = np.zeros((n, 3))
         self.door_normal = np.zeros((n, 3))
-        self.spawn_x = np.zeros(n)
+        self.first_success_step = np.zeros(n, dtype=np.int64)  # 0: not yet
         self.successes: list[bool] = []
 
     def randomize_task_parameters(self) -> None:
@@ -138,7 +149,6 @@ class PushDoor(LeggedTask):
         normal /= np.linalg.norm(normal, axis=1, keepdims=True)
         self.door_corner[ids] = np.column_stack([corner, np.zeros(k)])
         self.door_normal[ids] = np.column_stack([normal, np.zeros(k)])
-        self.spawn_x[ids] = qpos[:, 0]
 
     def _place_door(self, ids: np.ndarray) -> None:
         self.sim.mocap_pos[ids, 0] = self.door_root[ids]
@@ -146,6 +156,12 @@ class PushDoor(LeggedTask):
 
     def reset_task(self, ids: np.ndarray) -> None:
         self.gait_index[ids] = self.rng.uniform(0.0, 1.0, len(ids))  # the phase is re-drawn each episode
+        self.first_success_step[ids] = 0
+
+    def pre_reward_update(self) -> None:
+        met = door_success(self.base_pos[:, 0] - self.start_pos[:, 0], self.hinge_angle, self.episode_step)
+        first = met & (self.first_success_step == 0)
+        self.first_success_step[first] = self.episode_step[first]
 
     @property
     def hinge_angle(self) -> np.ndarray:
@@ -218,12 +234,19 @@ class PushDoor(LeggedTask):
 
     # --- success, at the end of an episode (TASKS.md)
 
+    def episode_outcomes(self, ids: np.ndarray) -> dict[str, np.ndarray]:
+        """Adds success (at the episode's end), the hinge angle, and the time
+        to completion: when the success rule first held (NaN if it never did)."""
+        out = super().episode_outcomes(ids)
+        out["success"] = door_success(out["travel"], self.hinge_angle[ids], self.episode_step[ids]).astype(np.float64)
+        out["door_angle"] = self.hinge_angle[ids].copy()
+        first = self.first_success_step[ids]
+        out["time_to_success"] = np.where(first > 0, first * self.dt, np.nan)
+        return out
+
     def update_curricula(self, ids: np.ndarray, log: dict) -> None:
-        travel = self.base_pos[ids, 0] - self.spawn_x[ids]
-        angle = self.hinge_angle[ids]
-        success = (((travel > 2.0) & (angle > np.pi / 3)) | (angle > np.pi / 2 - 0.1)) & (self.episode_step[ids] > 150)
-        log["episode/success"] = float(np.mean(success))
-        log["episode/door_angle"] = float(np.mean(angle))
+        log["episode/success"] = float(np.mean(self.finished["success"]))
+        log["episode/door_angle"] = float(np.mean(self.finished["door_angle"]))
 
     # --- mirroring
 
@@ -232,6 +255,7 @@ class PushDoor(LeggedTask):
         self.side_left[dst] = ~self.side_left[src]
         for name in ("door_root", "door_corner", "door_normal"):
             getattr(self, name)[dst] = getattr(self, name)[src] * flip
-        for name in ("door_density", "hinge_friction", "hinge_damping", "spawn_x"):
+        self.first_success_step[dst] = self.first_success_step[src]
+        for name in ("door_density", "hinge_friction", "hinge_damping"):
             getattr(self, name)[dst] = getattr(self, name)[src]
         self._place_door(np.concatenate([src, dst]))

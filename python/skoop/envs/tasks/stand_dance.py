@@ -4,11 +4,12 @@ slope", "Stand dance specifics"). Flat ground."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from skoop.envs import rewards as R
+from skoop.envs import rotations as rot
 from skoop.envs.commands import CommandConfig, HeadingCommands
 from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm, PenaltyWeights
 from skoop.robots import RobotSpec
@@ -33,6 +34,15 @@ class StandDanceConfig(LeggedConfig):
     rewards: StandDanceRewards = field(default_factory=StandDanceRewards)
     commands: CommandConfig = field(default_factory=CommandConfig)
     upright_lean: float = 0.2  # the body x axis should point along [0.2, 0, 1]
+
+    def mirrored(self) -> StandDanceConfig:
+        """The mirrored task: fixed commands mirrored (v_y and the heading offset
+        negated); drawn commands come from symmetric ranges already."""
+        fixed = self.commands.fixed
+        if fixed is None:
+            return replace(self)
+        vx, vy, off = fixed
+        return replace(self, commands=replace(self.commands, fixed=(vx, -vy, -off)))
 
 
 class StandDance(LeggedTask):
@@ -87,6 +97,18 @@ class StandDance(LeggedTask):
 
     def pre_reward_update(self) -> None:
         self.commands.update(self.heading)
+
+    def step_metrics(self) -> dict[str, np.ndarray]:
+        """Adds the command-tracking errors: squared v_xy error in the yaw frame
+        and squared yaw-rate error against the commanded w_z (sim-to-sim metrics)."""
+        c, s = np.cos(self.heading), np.sin(self.heading)
+        v = self.base_lin_vel_world
+        v_yaw = np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=1)
+        w_z = rot.rotate(self.base_quat, self.base_ang_vel)[:, 2]  # yaw rate about world z
+        return super().step_metrics() | {
+            "v_xy_sq_error": np.sum((self.commands.values[:, :2] - v_yaw) ** 2, axis=1),
+            "w_z_sq_error": (self.commands.yaw_rate(self.heading) - w_z) ** 2,
+        }
 
     def update_curricula(self, ids: np.ndarray, log: dict) -> None:
         if self.cfg.eval_mode or self.common_step % self.max_episode_length:

@@ -74,7 +74,6 @@ class WalkSlope(StandDance):
         self.on_ramp = np.zeros(n, dtype=bool)
         self.on_ramp[: int(round(t.ramp_fraction * n))] = True
         self.level = self.rng.integers(0, t.max_initial_level + 1, n)
-        self.spawn_xy = np.zeros((n, 2))
         self._mocap_pos, self._mocap_quat = self.sim.mocap_pos, self.sim.mocap_quat
 
     @property
@@ -105,13 +104,12 @@ class WalkSlope(StandDance):
     def reset_task(self, ids: np.ndarray) -> None:
         super().reset_task(ids)
         self._place_ramps(ids)
-        self.spawn_xy[ids] = self.base_pos[ids, :2]
 
     def update_curricula(self, ids: np.ndarray, log: dict) -> None:
         super().update_curricula(ids, log)
         t = self.cfg.terrain
         if t.curriculum and not self.cfg.eval_mode:
-            travelled = np.linalg.norm(self.base_pos[ids, :2] - self.spawn_xy[ids], axis=1)
+            travelled = np.linalg.norm(self.base_pos[ids, :2] - self.start_pos[ids, :2], axis=1)
             commanded = 0.5 * np.abs(self.commands.values[ids, 0]) * self.cfg.episode_length_s
             up = travelled > t.promote_distance
             down = (travelled < commanded) & (self.episode_step[ids] > 100) & ~up
@@ -121,7 +119,6 @@ class WalkSlope(StandDance):
     def mirror_task_state(self, src: np.ndarray, dst: np.ndarray) -> None:
         super().mirror_task_state(src, dst)
         self.on_ramp[dst], self.level[dst] = self.on_ramp[src], self.level[src]
-        self.spawn_xy[dst] = self.spawn_xy[src] * np.array([1.0, -1.0])
         self._place_ramps(dst)
 
     def training_state(self) -> dict:

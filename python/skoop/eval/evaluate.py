@@ -1,0 +1,203 @@
+"""``skoop eval RUN_DIR``: the paper's per-run evaluation.
+
+- push-door: success rate, time to completion and cost of transport on the
+  right (training) door and the left (mirrored) door, and the symmetry index
+  between them; ``--ood`` adds +-15 deg to the initial roll, pitch and yaw.
+- stand-dance: commands v = 0 with a heading target +pi/2 from the start
+  (the mirrored task turns by -pi/2), the mean return, command-tracking MSE,
+  and the rear-leg gait metrics over the steady-state window [100, 500) steps,
+  with a plot of the rear-leg joint angles (left vs right).
+- walk-slope: the training command distribution, mean return, tracking MSE
+  and forward travel.
+
+Results go to RUN_DIR/eval/ (JSON, plots, the gait traces).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from skoop.envs import LeggedTask
+from skoop.eval import metrics, plots
+from skoop.eval.run import LoadedRun, eval_env_config, load_run, run_episodes, save_json, sides_to_run
+from skoop.robots import RobotSpec, get_robot
+
+#: stand-dance evaluation commands: v_x, v_y, heading offset (the reference's play setting)
+STAND_DANCE_COMMANDS = (0.0, 0.0, math.pi / 2)
+GAIT_WINDOW = (100, 500)  # steps; the reference's steady-state window
+GAIT_JOINTS = ("thigh", "calf")  # rear hip pitch and knee
+
+
+@dataclass
+class GaitRecorder:
+    """Rear-leg joint angles of each env's first episode, up to the window's end."""
+
+    joint_index: dict[str, int]  # "RL_thigh" -> column of task.joint_pos
+    steps: int
+    traces: np.ndarray | None = None
+    filled: np.ndarray | None = None  # steps recorded per env
+    episodes: np.ndarray | None = None
+
+    @classmethod
+    def for_robot(cls, robot: RobotSpec, steps: int) -> GaitRecorder:
+        names = list(robot.joint_names)
+        return cls({f"{leg}_{j}": names.index(f"{leg}_{j}") for leg in ("RL", "RR") for j in GAIT_JOINTS}, steps)
+
+    def __call__(self, task: LeggedTask, actions: np.ndarray, before: dict) -> None:
+        n = task.num_envs
+        if self.traces is None:
+            self.traces = np.full((n, self.steps, len(self.joint_index)), np.nan)
+            self.filled = np.zeros(n, dtype=np.int64)
+            self.episodes = np.zeros(n, dtype=np.int64)
+        ended = task.finished["ids"]
+        cols = list(self.joint_index.values())
+        live = (self.episodes == 0) & (self.filled < self.steps)
+        live[ended] = False  # their state is already the next episode's
+        idx = np.flatnonzero(live)
+        self.traces[idx, self.filled[idx]] = task.joint_pos[idx][:, cols]
+        self.filled[idx] += 1
+        # an ended first episode is complete only if it reached the window's end
+        self.episodes[ended] += 1
+
+    def complete(self) -> np.ndarray:
+        return np.flatnonzero(self.filled >= self.steps) if self.filled is not None else np.zeros(0, dtype=np.int64)
+
+    def metrics(self, lag: int, window: tuple[int, int]) -> dict:
+        """Gait metrics per joint kind, averaged over the envs whose first
+        episode covered the window, then over hip pitch and knee."""
+        envs = self.complete()
+        out: dict = {"envs": len(envs)}
+        if not len(envs):
+            return out
+        per_joint = {}
+        names = list(self.joint_index)
+        a, b = window
+        for j in GAIT_JOINTS:
+            left, right = names.index(f"RL_{j}"), names.index(f"RR_{j}")
+            rows = [metrics.gait_metrics(self.traces[e, a:b, left], self.traces[e, a:b, right], lag) for e in envs]
+            per_joint[j] = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+        out["per_joint"] = per_joint
+        for k in ("phase_mae", "delta_theta", "delta_theta_diff"):
+            out[k] = float(np.mean([per_joint[j][k] for j in GAIT_JOINTS]))
+        return out
+
+
+def summarize(task: LeggedTask, outcomes: dict[str, np.ndarray]) -> dict:
+    """Per-side numbers from the episodes' outcomes."""
+    n = len(outcomes["length"])
+    out = {
+        "episodes": n,
+        "mean_return": float(np.mean(outcomes["return"])),
+        "mean_length_s": float(np.mean(outcomes["length"]) * task.dt),
+        "mean_travel_m": float(np.mean(outcomes["travel"])),
+    }
+    duration = outcomes["length"] * task.dt
+    cot = metrics.cost_of_transport(outcomes["mean_power"], duration, outcomes["mass"], outcomes["travel"])
+    out["cost_of_transport"] = metrics.mean_std(cot)[0]
+    if "mean_v_xy_sq_error" in outcomes:
+        w = outcomes["length"] / outcomes["length"].sum()  # per-step MSE over all steps
+        out["tracking_mse_v_xy"] = float(np.sum(w * outcomes["mean_v_xy_sq_error"]))
+        out["tracking_mse_w_z"] = float(np.sum(w * outcomes["mean_w_z_sq_error"]))
+    if "success" in outcomes:
+        ok = outcomes["success"] > 0
+        out["success_rate"] = float(np.mean(ok))
+        out["time_to_completion_s"] = float(np.mean(outcomes["time_to_success"][ok])) if ok.any() else math.nan
+        out["cost_of_transport_success"] = metrics.mean_std(cot[ok])[0] if ok.any() else math.nan
+        out["mean_door_angle"] = float(np.mean(outcomes["door_angle"]))
+    return out
+
+
+def evaluate(
+    run_dir: Path,
+    side: str = "both",
+    ood: bool = False,
+    episodes: int = 64,
+    num_envs: int = 32,
+    seed: int = 0,
+    overrides: list[str] = (),
+    progress: Callable[[str], None] | None = print,
+    run: LoadedRun | None = None,
+    gait_window: tuple[int, int] = GAIT_WINDOW,
+) -> dict:
+    """Evaluate a run; writes RUN_DIR/eval/eval[_ood].json and returns its content."""
+    if not 0 <= gait_window[0] < gait_window[1]:
+        raise ValueError(f"the gait window must be steps [start, end) with 0 <= start < end, got {gait_window}")
+    run = run or load_run(run_dir)
+    num_envs = max(1, min(num_envs, episodes))
+    per_env = math.ceil(episodes / num_envs)
+    result: dict = {
+        "run": str(run.run_dir), "task": run.cfg.task, "algo": run.cfg.algo, "seed": run.cfg.seed,
+        "checkpoint": run.checkpoint, "iteration": run.iteration + 1, "ood": ood,
+        "episodes_per_side": per_env * num_envs, "eval_seed": seed, "sides": {},
+    }
+    out_dir = run.run_dir / "eval"
+    suffix = "_ood" if ood else ""
+    overrides = list(overrides)
+    if run.cfg.task == "stand-dance":
+        overrides = [f"env.commands.fixed={STAND_DANCE_COMMANDS[0]},{STAND_DANCE_COMMANDS[1]},{STAND_DANCE_COMMANDS[2]}"] + overrides
+    sides = sides_to_run(eval_env_config(run.cfg, 1, seed, overrides=overrides), side)
+    if side == "both" and len(sides) == 1 and progress:
+        progress(f"[eval] {run.cfg.task}'s mirrored task is the task itself: evaluating one side")
+    for s in sides:
+        if progress:
+            progress(f"[eval] {run.label}: {s} side{' (OOD start)' if ood else ''}, {per_env * num_envs} episodes in {num_envs} envs")
+        env_cfg = eval_env_config(run.cfg, num_envs, seed, mirrored=s == "left", ood=ood, overrides=overrides)
+        recorder = GaitRecorder.for_robot(get_robot(run.cfg.robot), gait_window[1]) if run.cfg.task == "stand-dance" else None
+        task, outcomes = run_episodes(run, env_cfg, per_env, recorder, _every_tenth(progress))
+        summary = summarize(task, outcomes)
+        if recorder is not None:
+            lag = metrics.half_period_steps(task.gait_frequency, task.dt)
+            if gait_window[1] - gait_window[0] <= lag:
+                raise ValueError(f"the gait window {gait_window} must be longer than the half-period lag of {lag} steps")
+            summary["gait"] = recorder.metrics(lag, gait_window) | {"lag_steps": lag, "window_steps": list(gait_window)}
+            out_dir.mkdir(parents=True, exist_ok=True)
+            np.savez_compressed(out_dir / f"gait_{s}{suffix}.npz", traces=recorder.traces, complete=recorder.complete(), joints=np.array(list(recorder.joint_index)), dt=task.dt)
+            env = int(recorder.complete()[0]) if len(recorder.complete()) else 0
+            plots.joint_angles(recorder.traces[env], list(recorder.joint_index), task.dt, gait_window, out_dir / f"joint_angles_{s}{suffix}.png", f"{run.label}, {s} turn, env {env}")
+        result["sides"][s] = summary
+    if set(result["sides"]) == {"right", "left"} and "success_rate" in result["sides"]["right"]:
+        result["symmetry_index"] = metrics.symmetry_index(result["sides"]["right"]["success_rate"], result["sides"]["left"]["success_rate"])
+    save_json(result, out_dir / f"eval{suffix}.json")
+    return result
+
+
+def _every_tenth(progress):
+    if progress is None:
+        return None
+    last = [0]
+
+    def report(message: str) -> None:
+        last[0] += 1
+        if last[0] % 10 == 0:
+            progress(message)
+
+    return report
+
+
+def _num(x: float, fmt: str) -> str:
+    return "n/a" if x is None or not math.isfinite(x) else format(x, fmt)
+
+
+def format_result(result: dict) -> str:
+    """A few readable lines for the terminal."""
+    lines = [f"{result['task']} / {result['algo']} (seed {result['seed']}, {result['checkpoint']}, {result['episodes_per_side']} episodes per side{', OOD start' if result['ood'] else ''})"]
+    for s, r in result["sides"].items():
+        parts = [f"return {r['mean_return']:.3f}", f"length {r['mean_length_s']:.1f} s"]
+        if "success_rate" in r:
+            parts += [f"SR {100 * r['success_rate']:.1f} %", f"TTC {_num(r['time_to_completion_s'], '.2f')} s", f"CoT {_num(r['cost_of_transport'], '.3f')}"]
+        if "tracking_mse_v_xy" in r:
+            parts += [f"MSE v_xy {r['tracking_mse_v_xy']:.4f}", f"w_z {r['tracking_mse_w_z']:.4f}"]
+        if "gait" in r and r["gait"]["envs"]:
+            g = r["gait"]
+            parts += [f"phase MAE {g['phase_mae']:.3f}", f"dtheta {g['delta_theta']:.3f}", f"dtheta_diff {g['delta_theta_diff']:.3f} ({g['envs']} envs)"]
+        elif "gait" in r:
+            parts.append("gait: no episode lasted the window")
+        lines.append(f"  {s:>5}: " + ", ".join(parts))
+    if "symmetry_index" in result:
+        lines.append(f"  SI {_num(result['symmetry_index'], '.1f')} %")
+    return "\n".join(lines)

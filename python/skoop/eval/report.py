@@ -1,0 +1,201 @@
+"""``skoop report RUNS... --out DIR``: Markdown tables in the paper's layout
+(mean ± std over seeds) and PNG plots from run directories.
+
+A RUNS argument is a run directory or any directory above run directories (a
+sweep). Training curves come from each run's TensorBoard log; the evaluation
+tables from the JSON that ``skoop eval``, ``skoop analyze`` and
+``skoop sim2sim`` left in RUN_DIR/eval/ (missing ones are named, not invented).
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from skoop.eval import plots
+from skoop.eval.metrics import format_mean_std
+from skoop.rl.config import VARIANTS
+from skoop.rl.train import checkpointed_iterations
+
+REWARD_TAG = "Training/mean_reward"
+SUCCESS_TAG = "episode/success"
+
+
+@dataclass
+class RunRecord:
+    path: Path
+    task: str
+    algo: str
+    seed: int
+    results: dict[str, dict] = field(default_factory=dict)  # eval, eval_ood, analyze, sim2sim
+    scalars: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+
+def find_runs(paths: list[Path]) -> list[Path]:
+    """Run directories (holding config.yaml) at or below the given paths."""
+    found: list[Path] = []
+    for p in paths:
+        if not p.exists():
+            raise FileNotFoundError(f"{p} does not exist")
+        if (p / "config.yaml").is_file():
+            found.append(p)
+        else:
+            found += sorted(c.parent for c in p.rglob("config.yaml"))
+    if not found:
+        raise FileNotFoundError(f"no run directory (with config.yaml) under {', '.join(map(str, paths))}")
+    return sorted(set(found))
+
+
+def read_scalars(run_dir: Path, tags: tuple[str, ...] = (REWARD_TAG, SUCCESS_TAG)) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+    acc.Reload()
+    out = {}
+    for tag in tags:
+        if tag in acc.Tags().get("scalars", []):
+            events = acc.Scalars(tag)
+            steps = np.array([e.step for e in events])
+            values = np.array([e.value for e in events])
+            # a resumed run logs its iterations again from the checkpoint: keep the last value per step
+            uniq, last = np.unique(steps[::-1], return_index=True)
+            out[tag] = (uniq, values[::-1][last])
+    return out
+
+
+def load_record(run_dir: Path) -> RunRecord:
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+    rec = RunRecord(run_dir, cfg["task"], cfg["algo"], int(cfg["seed"]))
+    for name in ("eval", "eval_ood", "analyze", "sim2sim"):
+        path = run_dir / "eval" / f"{name}.json"
+        if path.is_file():
+            rec.results[name] = json.loads(path.read_text())
+    rec.scalars = read_scalars(run_dir)
+    return rec
+
+
+def _get(d: dict | None, *keys):
+    for k in keys:
+        if not isinstance(d, dict) or k not in d:
+            return None
+        d = d[k]
+    return d
+
+
+def _cell(records: list[RunRecord], *keys, scale: float = 1.0, digits: int = 3) -> str:
+    values = [_get(r.results, *keys) for r in records]
+    values = [np.nan if v is None else float(v) * scale for v in values]
+    return format_mean_std(values, digits)
+
+
+def _order(algos) -> list[str]:
+    known = list(VARIANTS)
+    return sorted(algos, key=lambda a: known.index(a) if a in known else len(known))
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
+
+
+def report(paths: list[Path], out: Path) -> Path:
+    """Write out/report.md and its PNGs; returns the Markdown's path."""
+    records = [load_record(p) for p in find_runs(paths)]
+    out.mkdir(parents=True, exist_ok=True)
+    by_task: dict[str, dict[str, list[RunRecord]]] = defaultdict(lambda: defaultdict(list))
+    for r in records:
+        by_task[r.task][r.algo].append(r)
+    md = ["# skoop report", "", f"{len(records)} run(s); mean ± std over seeds (population std); n/a: not measured for any seed.", ""]
+    missing = sorted({f"`skoop {cmd} {r.path}`" for r in records for cmd, key in (("eval", "eval"), ("analyze", "analyze")) if key not in r.results and not (cmd == "analyze" and VARIANTS[r.algo].koopman is None)})
+    for task, algos in sorted(by_task.items()):
+        order = _order(algos)
+        md += [f"## {task}", ""]
+        # training
+        rows = []
+        for a in order:
+            rs = algos[a]
+            finals = [r.scalars[REWARD_TAG][1][-1] if REWARD_TAG in r.scalars else np.nan for r in rs]
+            iters = [checkpointed_iterations(r.path) for r in rs]
+            rows.append([a, ", ".join(str(r.seed) for r in rs), "/".join(sorted({str(i) for i in iters})), format_mean_std(finals)])
+        md += ["### Training", ""] + _table(["variant", "seeds", "iterations", "final mean return"], rows) + [""]
+        curves = {a: [r.scalars[REWARD_TAG] for r in algos[a] if REWARD_TAG in r.scalars] for a in order}
+        if any(curves.values()):
+            png = plots.curves_with_bands(curves, out / f"{task}_reward.png", f"{task}: mean episode return", "iteration", "mean return (clipped reward sum)")
+            md += [f"![reward curves]({png.name})", ""]
+        # evaluation
+        if any("eval" in r.results for rs in algos.values() for r in rs):
+            if task == "push-door":
+                header = ["variant", "SR right [%]", "SR left [%]", "SI [%]", "TTC [s]", "CoT", "OOD SR right [%]", "OOD SR left [%]", "OOD SI [%]"]
+                rows = [[a,
+                         _cell(algos[a], "eval", "sides", "right", "success_rate", scale=100),
+                         _cell(algos[a], "eval", "sides", "left", "success_rate", scale=100),
+                         _cell(algos[a], "eval", "symmetry_index"),
+                         _cell(algos[a], "eval", "sides", "right", "time_to_completion_s"),
+                         _cell(algos[a], "eval", "sides", "right", "cost_of_transport"),
+                         _cell(algos[a], "eval_ood", "sides", "right", "success_rate", scale=100),
+                         _cell(algos[a], "eval_ood", "sides", "left", "success_rate", scale=100),
+                         _cell(algos[a], "eval_ood", "symmetry_index")] for a in order]
+            else:
+                header = ["variant", "return right", "return left", "MSE v_xy", "MSE w_z"]
+                rows = [[a,
+                         _cell(algos[a], "eval", "sides", "right", "mean_return"),
+                         _cell(algos[a], "eval", "sides", "left", "mean_return"),
+                         _cell(algos[a], "eval", "sides", "right", "tracking_mse_v_xy"),
+                         _cell(algos[a], "eval", "sides", "right", "tracking_mse_w_z")] for a in order]
+            md += ["### Evaluation (`skoop eval`)", ""] + _table(header, rows) + [""]
+            if task == "stand-dance":
+                header = ["variant", "phase MAE [rad]", "Δθ [rad]", "Δθ_diff [rad]", "envs in window"]
+                rows = [[a,
+                         _cell(algos[a], "eval", "sides", "right", "gait", "phase_mae"),
+                         _cell(algos[a], "eval", "sides", "right", "gait", "delta_theta"),
+                         _cell(algos[a], "eval", "sides", "right", "gait", "delta_theta_diff"),
+                         _cell(algos[a], "eval", "sides", "right", "gait", "envs")] for a in order]
+                md += ["### Gait (rear hip pitch and knee, steady-state window)", ""] + _table(header, rows) + [""]
+                for a in order:
+                    trace = next((r.path / "eval" / "gait_right.npz" for r in algos[a] if (r.path / "eval" / "gait_right.npz").is_file()), None)
+                    if trace is not None:
+                        d = np.load(trace)
+                        env = int(d["complete"][0]) if len(d["complete"]) else 0
+                        r0 = next(r for r in algos[a] if r.path / "eval" / "gait_right.npz" == trace)
+                        window = tuple(_get(r0.results, "eval", "sides", "right", "gait", "window_steps") or (100, 500))
+                        png = plots.joint_angles(d["traces"][env], [str(j) for j in d["joints"]], float(d["dt"]), window, out / f"{task}_{a}_joint_angles.png", f"{task} / {a} (seed {r0.seed}): rear legs, env {env}")
+                        md += [f"![{a} joint angles]({png.name})", ""]
+        # Koopman analysis
+        koop = [a for a in order if any("analyze" in r.results for r in algos[a])]
+        if koop:
+            header = ["variant", "\\|λ(A)\\|max", "κ(C)", "rank(C)/n", "H-step MSE right", "H-step MSE left", "H-step MSE mirrored", "inv. mode removed", "inv. mode only"]
+            rows = [[a,
+                     _cell(algos[a], "analyze", "spectral_radius", digits=4),
+                     _cell(algos[a], "analyze", "controllability", "cond"),
+                     _cell(algos[a], "analyze", "controllability", "rank_fraction"),
+                     _cell(algos[a], "analyze", "prediction", "right", "state_h_step"),
+                     _cell(algos[a], "analyze", "prediction", "left", "state_h_step"),
+                     _cell(algos[a], "analyze", "prediction", "right_mirrored", "state_h_step"),
+                     _cell(algos[a], "analyze", "invariant_mode", "removed"),
+                     _cell(algos[a], "analyze", "invariant_mode", "only")] for a in koop]
+            md += ["### Koopman model (`skoop analyze`)", ""] + _table(header, rows) + [""]
+            series = []
+            for a in koop:
+                r0 = next(r for r in algos[a] if "analyze" in r.results)
+                ev = r0.results["analyze"]["eigenvalues"]
+                series.append((f"{a} (seed {r0.seed})", np.asarray(ev["real"]) + 1j * np.asarray(ev["imag"])))
+            png = plots.eigenvalues(series, out / f"{task}_eigenvalues.png", f"{task}: eigenvalues of A")
+            md += [f"![eigenvalues]({png.name})", ""]
+        # sim-to-sim
+        s2s = [a for a in order if any("sim2sim" in r.results for r in algos[a])]
+        if s2s:
+            md += ["### Sim-to-sim tracking MSE (`skoop sim2sim`): v_xy / w_z", ""]
+            first = next(r for a in s2s for r in algos[a] if "sim2sim" in r.results).results["sim2sim"]["grid"]
+            for simulation, grid in first.items():
+                conds = [c for c in grid if c != "settings"]
+                rows = [[c] + [f"{_cell(algos[a], 'sim2sim', 'grid', simulation, c, 'mse_v_xy')} / {_cell(algos[a], 'sim2sim', 'grid', simulation, c, 'mse_w_z')}" for a in s2s] for c in conds]
+                md += [f"{simulation} simulation", ""] + _table(["condition"] + s2s, rows) + [""]
+    if missing:
+        md += ["## Not measured yet", "", "These runs have no evaluation results; run:", ""] + [f"- {m}" for m in missing] + [""]
+    path = out / "report.md"
+    path.write_text("\n".join(md))
+    return path

@@ -1,0 +1,107 @@
+"""``skoop sweep``: the ablation (variants x seeds) as parallel training
+processes within the machine's cores, one run directory each
+(OUT/<algo>/seed<k>). Re-running the same command resumes unfinished runs
+from their checkpoints and skips finished ones. Each run's output goes to its
+``train.log``."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from skoop.rl.config import VARIANTS
+from skoop.rl.train import checkpointed_iterations
+
+
+@dataclass
+class Job:
+    algo: str
+    seed: int
+    run_dir: Path
+    process: subprocess.Popen | None = None
+    returncode: int | None = None
+
+
+def command(task: str, job: Job, iterations: int, num_envs: int | None, overrides: list[str]) -> list[str]:
+    """The `skoop train` call of a job: a resume where a checkpoint exists."""
+    base = [sys.executable, "-m", "skoop.cli", "train", "--iterations", str(iterations)]
+    if checkpointed_iterations(job.run_dir) > 0:
+        return base + ["--resume", str(job.run_dir)]
+    if job.run_dir.exists():  # a start that never checkpointed: start again
+        shutil.rmtree(job.run_dir)
+    cmd = base + ["--task", task, "--algo", job.algo, "--seed", str(job.seed), "--run-dir", str(job.run_dir)]
+    if num_envs is not None:
+        cmd += ["--num-envs", str(num_envs)]
+    # one physics thread and one torch thread per process: the processes are the parallelism
+    return cmd + ["env.sim_threads=1", "torch_threads=1", *overrides]
+
+
+def sweep(
+    task: str,
+    algos: list[str],
+    seeds: list[int],
+    out: Path,
+    iterations: int,
+    num_envs: int | None = None,
+    jobs: int = 0,
+    overrides: list[str] = (),
+    poll_s: float = 0.5,
+) -> int:
+    """Run every (algo, seed) to `iterations`; returns 0 if all finished."""
+    unknown = [a for a in algos if a not in VARIANTS]
+    if unknown:
+        raise ValueError(f"unknown variants {unknown}; known: {list(VARIANTS)}")
+    if not algos or not seeds:
+        raise ValueError("a sweep needs at least one variant and one seed")
+    if iterations < 1:
+        raise ValueError(f"--iterations must be at least 1, got {iterations}")
+    parallel = jobs if jobs > 0 else max(1, os.cpu_count() or 1)
+    todo: list[Job] = []
+    for algo in algos:
+        for seed in seeds:
+            job = Job(algo, seed, out / algo / f"seed{seed}")
+            if checkpointed_iterations(job.run_dir) >= iterations:
+                print(f"[sweep] {algo} seed {seed}: finished already ({job.run_dir})", flush=True)
+            else:
+                todo.append(job)
+    total, running, finished = len(todo), [], []
+    print(f"[sweep] {task}: {total} run(s) to do, {parallel} at a time, in {out}", flush=True)
+    start = time.monotonic()
+    try:
+        while todo or running:
+            while todo and len(running) < parallel:
+                job = todo.pop(0)
+                job.run_dir.parent.mkdir(parents=True, exist_ok=True)
+                cmd = command(task, job, iterations, num_envs, list(overrides))
+                job.run_dir.mkdir(parents=True, exist_ok=True)
+                log = open(job.run_dir / "train.log", "a")  # noqa: SIM115 (closed with the process)
+                job.process = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"PYTHONUNBUFFERED": "1"})
+                log.close()
+                running.append(job)
+                verb = "resuming" if "--resume" in cmd else "starting"
+                print(f"[sweep] {verb} {job.algo} seed {job.seed} (log: {job.run_dir / 'train.log'})", flush=True)
+            for job in list(running):
+                if job.process.poll() is not None:
+                    job.returncode = job.process.returncode
+                    running.remove(job)
+                    finished.append(job)
+                    state = "done" if job.returncode == 0 else f"FAILED (exit {job.returncode}; see {job.run_dir / 'train.log'})"
+                    print(f"[sweep] {len(finished)}/{total} {job.algo} seed {job.seed}: {state} after {time.monotonic() - start:.0f} s", flush=True)
+            time.sleep(poll_s)
+    except KeyboardInterrupt:
+        # the trainers checkpoint on SIGINT; the same command resumes them
+        for job in running:
+            job.process.send_signal(signal.SIGINT)
+        for job in running:
+            job.process.wait()
+        print(f"\n[sweep] interrupted: {len(running)} run(s) checkpointed; run the same command to resume", file=sys.stderr)
+        return 130
+    failed = [j for j in finished if j.returncode != 0]
+    print(f"[sweep] {len(finished) - len(failed)}/{total} run(s) finished" + (f", {len(failed)} failed" if failed else ""), flush=True)
+    return 1 if failed else 0

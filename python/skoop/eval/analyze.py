@@ -72,6 +72,8 @@ def analyze(
     run: LoadedRun | None = None,
 ) -> dict:
     """Analyse a run's Koopman model; writes RUN_DIR/eval/analyze.json and eigenvalues.png."""
+    if episodes < 1:
+        raise ValueError(f"--episodes must be at least 1, got {episodes}")
     run = run or load_run(run_dir)
     if run.koopman is None:
         raise ValueError(f"{run.cfg.algo} has no Koopman model: analyze applies to the skoop-* variants")

@@ -125,6 +125,8 @@ def evaluate(
     gait_window: tuple[int, int] = GAIT_WINDOW,
 ) -> dict:
     """Evaluate a run; writes RUN_DIR/eval/eval[_ood].json and returns its content."""
+    if episodes < 1:
+        raise ValueError(f"--episodes must be at least 1, got {episodes}")
     if not 0 <= gait_window[0] < gait_window[1]:
         raise ValueError(f"the gait window must be steps [start, end) with 0 <= start < end, got {gait_window}")
     run = run or load_run(run_dir)

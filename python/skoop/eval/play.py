@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 BACKENDS = ("egl", "osmesa")
-_PROBE = "import mujoco; r = mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8); r.render()"
+_PROBE = "import mujoco\nwith mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8) as r: r.render()"
 
 
 class RenderingUnavailable(RuntimeError):

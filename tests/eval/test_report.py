@@ -1,0 +1,38 @@
+"""`skoop report` from tiny runs: tables with mean ± std over seeds, real PNGs."""
+
+import numpy as np
+
+from skoop.cli import main
+from skoop.eval.report import find_runs, read_scalars
+
+
+def is_png(path):
+    return path.is_file() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_report_from_two_seeds(runs, tmp_path, capsys):
+    seeds = runs["stand-dance"]
+    for run in seeds:  # results for the tables; eval of seed 1 is left out on purpose
+        assert main(["analyze", str(run), "--episodes", "2", "--num-envs", "2"]) == 0
+    assert main(["eval", str(seeds[0]), "--episodes", "2", "--num-envs", "2", "--gait-window", "0,25"]) == 0
+    out = tmp_path / "report"
+    assert main(["report", str(seeds[0].parent), "--out", str(out)]) == 0  # the directory above both seeds
+    md = (out / "report.md").read_text()
+    finals = [read_scalars(r)["Training/mean_reward"][1][-1] for r in seeds]
+    row = next(line for line in md.splitlines() if line.startswith("| skoop | 0, 1 |"))
+    assert f"{np.mean(finals):.3g} ± {np.std(finals):.2g}" in row
+    assert "### Koopman model" in md and "### Gait" in md
+    assert f"`skoop eval {seeds[1]}`" in md  # named as missing, not invented
+    for png in ("stand-dance_reward.png", "stand-dance_eigenvalues.png", "stand-dance_skoop_joint_angles.png"):
+        assert is_png(out / png), png
+        assert f"]({png})" in md
+
+
+def test_report_needs_runs(tmp_path, capsys):
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    assert "no run directory" in capsys.readouterr().err
+
+
+def test_find_runs_dedups(runs):
+    one = runs["stand-dance"][0]
+    assert find_runs([one, one.parent]) == sorted({one, runs["stand-dance"][1]})

@@ -129,17 +129,21 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     from skoop.eval.evaluate import evaluate, format_result
 
+    # with --json, stdout carries the JSON only
+    say = (lambda m: print(m, file=sys.stderr, flush=True)) if args.json else print
     result = evaluate(
         Path(args.run_dir), side=args.side, ood=args.ood, episodes=args.episodes, num_envs=args.num_envs,
-        seed=args.seed, overrides=args.overrides, gait_window=args.gait_window,
+        seed=args.seed, overrides=args.overrides, gait_window=args.gait_window, progress=say,
     )
     if args.json:
         import json
 
-        print(json.dumps(result, indent=2, default=str))
+        from skoop.eval.run import jsonable
+
+        print(json.dumps(jsonable(result), indent=2, allow_nan=False))
     else:
         print(format_result(result))
-    print(f"saved in {Path(args.run_dir) / 'eval'}")
+    say(f"saved in {Path(args.run_dir) / 'eval'}")
     return 0
 
 

@@ -57,8 +57,9 @@ def test_door_success_and_time_to_completion():
     out = task.episode_outcomes(np.arange(4))
     # env 0: open after 150 steps; env 1: open but too short; envs 2, 3: closed
     assert out["success"].tolist() == [1.0, 0.0, 0.0, 0.0]
-    assert out["time_to_success"][0] == pytest.approx(160 * task.dt)
-    assert np.isnan(out["time_to_success"][1:]).all()
+    # time to completion: when the door was first open, whatever the episode's length
+    assert out["time_to_open"][:2] == pytest.approx([160 * task.dt, 100 * task.dt])
+    assert np.isnan(out["time_to_open"][2:]).all()
 
 
 def test_mirrored_configurations():

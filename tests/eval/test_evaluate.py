@@ -8,7 +8,8 @@ import pytest
 
 from skoop.cli import main
 from skoop.eval import metrics
-from skoop.eval.evaluate import GaitRecorder
+from skoop.eval.evaluate import GaitRecorder, summarize
+from skoop.eval.run import eval_env_config, load_run, run_episodes
 from skoop.robots import get_robot
 
 
@@ -73,17 +74,74 @@ def test_gait_recorder_keeps_only_first_episodes():
 
     class FakeTask:  # what the recorder reads of a task
         num_envs = 2
-        joint_pos = np.zeros((2, 12))
-        finished = {"ids": np.array([], dtype=np.int64)}
 
     t = FakeTask()
-    for step in range(5):
-        t.joint_pos = np.full((2, 12), float(step))
-        t.finished = {"ids": np.array([1])} if step == 1 else {"ids": np.array([], dtype=np.int64)}
-        rec(t, None, {})
-    assert rec.complete().tolist() == [0]  # env 1's first episode ended after one step
-    assert rec.traces[0, :, 0].tolist() == [0.0, 1.0, 2.0]
-    assert rec.filled[1] == 1
+    # env 0 runs one long episode; env 1 ends its first episode after 2 steps
+    for k, steps in enumerate([[0, 0], [1, 1], [2, 0], [3, 1]]):
+        t.episode_step = np.array(steps)
+        t.joint_pos = np.full((2, 12), float(k))
+        rec(t, None)
+    assert rec.complete().tolist() == [0]
+    assert rec.traces[0, :, 0].tolist() == [0.0, 1.0, 2.0]  # indexed by episode step
+    assert rec.filled[1] == 2 and np.isnan(rec.traces[1, 2]).all()
+
+
+def test_recorded_angles_are_the_states_each_step_starts_from(runs):
+    """Against the task's own joint angles, and a window that ends exactly at
+    an episode's last step (the reference's [600, 1000) with 1000-step episodes)."""
+    run = load_run(runs["stand-dance"][0])
+    cfg = eval_env_config(run.cfg, 3, 0, overrides=["env.episode_length_s=0.2", "env.allow_contact_steps=100"])  # 10-step episodes
+    rec = GaitRecorder.for_robot(get_robot("cyberdog2"), steps=10)
+    seen = {}  # env 0's first episode: step -> joint angles
+
+    def both(task, actions):
+        step = int(task.episode_step[0])
+        if step == 0 and seen:
+            seen["done"] = True
+        if "done" not in seen:
+            seen[step] = task.joint_pos[0].copy()
+        rec(task, actions)
+
+    task, out = run_episodes(run, cfg, 2, both)
+    env = out["env"].astype(int)
+    assert np.bincount(env).tolist() == [2, 2, 2]  # every env ran its episodes
+    first_lengths = [out["length"][env == e][0] for e in range(3)]
+    assert rec.complete().tolist() == [e for e in range(3) if first_lengths[e] == 10]
+    assert first_lengths[0] == 10, "env 0 should live to its time-out here"
+    cols = list(rec.joint_index.values())
+    for step in range(10):
+        np.testing.assert_array_equal(rec.traces[0, step], seen[step][cols])
+
+
+def test_summary_numbers_from_hand_made_outcomes():
+    class Door:
+        dt = 0.02
+
+    outcomes = {
+        "length": np.array([200.0, 100.0, 300.0, 400.0]),
+        "return": np.array([1.0, 2.0, 3.0, 4.0]),
+        "travel": np.array([2.5, 0.1, 1.0, 0.0]),
+        "mean_power": np.array([50.0, 10.0, 20.0, 5.0]),
+        "mass": np.array([10.0, 10.0, 10.0, 10.0]),
+        "success": np.array([1.0, 0.0, 1.0, 0.0]),
+        "time_to_open": np.array([3.0, np.nan, 5.0, 7.0]),
+        "door_angle": np.array([1.5, 0.2, 1.5, 1.5]),
+    }
+    r = summarize(Door(), outcomes)
+    assert r["success_rate"] == 0.5
+    assert r["time_to_completion_s"] == 4.0  # mean over the successful episodes: (3 + 5) / 2
+    # CoT of the episodes that travelled >= 0.5 m: 50 W x 4 s / (10 kg 9.81 2.5 m) and 20 W x 6 s / (10 kg 9.81 1 m)
+    cot = [50 * 4 / (10 * 9.81 * 2.5), 20 * 6 / (10 * 9.81 * 1.0)]
+    assert r["cost_of_transport"] == pytest.approx(np.mean(cot))
+    assert r["cost_of_transport_episodes"] == 2
+    assert r["cost_of_transport_success"] == pytest.approx(np.mean(cot))
+    assert r["mean_return"] == 2.5 and r["mean_length_s"] == pytest.approx(5.0)
+
+
+def test_json_output_is_valid(runs, capsys):
+    assert main(["eval", str(runs["push-door"]), "--episodes", "2", "--num-envs", "2", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)  # strict JSON (no NaN) and nothing else
+    assert r["task"] == "push-door"
 
 
 def test_bad_arguments_are_clear_errors(runs, tmp_path, capsys):

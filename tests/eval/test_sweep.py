@@ -1,4 +1,10 @@
-"""`skoop sweep`: parallel runs, resumed and skipped on a second call."""
+"""`skoop sweep`: parallel runs, resumed and skipped on a second call,
+checkpointed on Ctrl-C; never mixed up with another run."""
+
+import signal
+import subprocess
+import sys
+import time
 
 from skoop.cli import main
 from skoop.rl.train import checkpointed_iterations, load_config
@@ -33,3 +39,28 @@ def test_a_failing_run_fails_the_sweep(tmp_path, capsys):
 def test_unknown_variant(tmp_path, capsys):
     assert main(["sweep", "--task", "stand-dance", "--algos", "ppo,sac", "--seeds", "0", "--out", str(tmp_path)]) == 2
     assert "unknown variants ['sac']" in capsys.readouterr().err
+
+
+def test_a_directory_of_another_run_is_refused(runs, tmp_path, capsys):
+    out = tmp_path / "sweep"
+    other = runs["walk-slope"]  # a ppo run of walk-slope, seed 0
+    (out / "ppo").mkdir(parents=True)
+    (out / "ppo" / "seed0").symlink_to(other)
+    assert main(["sweep", "--task", "stand-dance", "--algos", "ppo", "--seeds", "0", "--out", str(out)]) == 2
+    assert "holds a run of walk-slope/ppo/seed 0" in capsys.readouterr().err
+
+
+def test_ctrl_c_checkpoints_the_running_jobs(tmp_path):
+    out = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "skoop.cli", "sweep", "--task", "stand-dance", "--algos", "ppo", "--seeds", "0", "--iterations", "100000", "--out", str(out), *TINY]
+    sweep = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    log = out / "ppo" / "seed0" / "train.log"
+    deadline = time.monotonic() + 300
+    while not (log.is_file() and "[it " in log.read_text()):
+        assert time.monotonic() < deadline and sweep.poll() is None, "the run did not start"
+        time.sleep(0.2)
+    sweep.send_signal(signal.SIGINT)  # what Ctrl-C sends the sweep (its trainers run in sessions of their own)
+    _, err = sweep.communicate(timeout=300)
+    assert sweep.returncode == 130
+    assert "1/1 running run(s) checkpointed" in err
+    assert checkpointed_iterations(out / "ppo" / "seed0") >= 1

@@ -55,7 +55,8 @@ class HeadingCommands:
     def update(self, heading: np.ndarray) -> None:
         """Advance the timers; resample the commands whose time is up."""
         self.timer += self.dt
-        due = np.flatnonzero(self.timer >= self.cfg.resample_s)
+        # half a step of slack: summing dt in floating point must not delay a resample by a step
+        due = np.flatnonzero(self.timer >= self.cfg.resample_s - self.dt / 2)
         if len(due):
             self.sample(due, heading, at_reset=False)
 

@@ -35,16 +35,11 @@ class StateRecorder:
         self.states: list[np.ndarray] = []
         self.actions: list[np.ndarray] = []
         self.starts: list[np.ndarray] = []
-        self._next_start: np.ndarray | None = None
 
-    def __call__(self, task: LeggedTask, actions: np.ndarray, before: dict) -> None:
-        if self._next_start is None:
-            self._next_start = np.ones(task.num_envs, dtype=bool)  # every env starts an episode
-        self.states.append(before["koopman"].astype(np.float64))
+    def __call__(self, task: LeggedTask, actions: np.ndarray) -> None:
+        self.states.append(task.last_obs["koopman"].astype(np.float64))
         self.actions.append(actions.astype(np.float64))
-        self.starts.append(self._next_start)
-        self._next_start = np.zeros(task.num_envs, dtype=bool)
-        self._next_start[task.finished["ids"]] = True
+        self.starts.append(task.episode_step == 0)
 
     def windows(self, horizon: int) -> tuple[np.ndarray, np.ndarray]:
         """All (H+1)-state windows of every env's trajectory."""

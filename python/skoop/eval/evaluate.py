@@ -3,8 +3,9 @@
 - push-door: success rate, time to completion and cost of transport on the
   right (training) door and the left (mirrored) door, and the symmetry index
   between them; ``--ood`` adds +-15 deg to the initial roll, pitch and yaw.
-- stand-dance: commands v = 0 with a heading target +pi/2 from the start
-  (the mirrored task turns by -pi/2), the mean return, command-tracking MSE,
+- stand-dance: commands v = 0 with the heading target turning by +pi/2 at the
+  start and again every 10 s (the mirrored task turns by -pi/2), the mean
+  return, command-tracking MSE,
   and the rear-leg gait metrics over the steady-state window [100, 500) steps,
   with a plot of the rear-leg joint angles (left vs right).
 - walk-slope: the training command distribution, mean return, tracking MSE
@@ -31,38 +32,36 @@ from skoop.robots import RobotSpec, get_robot
 STAND_DANCE_COMMANDS = (0.0, 0.0, math.pi / 2)
 GAIT_WINDOW = (100, 500)  # steps; the reference's steady-state window
 GAIT_JOINTS = ("thigh", "calf")  # rear hip pitch and knee
+COT_MIN_TRAVEL = 0.5  # m of forward travel for an episode's cost of transport to count
 
 
 @dataclass
 class GaitRecorder:
-    """Rear-leg joint angles of each env's first episode, up to the window's end."""
+    """Rear-leg joint angles of each env's first episode, indexed by the
+    episode's step (state 0 is the reset state), up to the window's end."""
 
     joint_index: dict[str, int]  # "RL_thigh" -> column of task.joint_pos
     steps: int
-    traces: np.ndarray | None = None
-    filled: np.ndarray | None = None  # steps recorded per env
-    episodes: np.ndarray | None = None
+    traces: np.ndarray | None = None  # (envs, steps, joints), NaN where not reached
+    filled: np.ndarray | None = None  # states recorded per env
+    first: np.ndarray | None = None  # whether the env is still in its first episode
 
     @classmethod
     def for_robot(cls, robot: RobotSpec, steps: int) -> GaitRecorder:
         names = list(robot.joint_names)
         return cls({f"{leg}_{j}": names.index(f"{leg}_{j}") for leg in ("RL", "RR") for j in GAIT_JOINTS}, steps)
 
-    def __call__(self, task: LeggedTask, actions: np.ndarray, before: dict) -> None:
+    def __call__(self, task: LeggedTask, actions: np.ndarray) -> None:
         n = task.num_envs
         if self.traces is None:
             self.traces = np.full((n, self.steps, len(self.joint_index)), np.nan)
             self.filled = np.zeros(n, dtype=np.int64)
-            self.episodes = np.zeros(n, dtype=np.int64)
-        ended = task.finished["ids"]
-        cols = list(self.joint_index.values())
-        live = (self.episodes == 0) & (self.filled < self.steps)
-        live[ended] = False  # their state is already the next episode's
-        idx = np.flatnonzero(live)
-        self.traces[idx, self.filled[idx]] = task.joint_pos[idx][:, cols]
-        self.filled[idx] += 1
-        # an ended first episode is complete only if it reached the window's end
-        self.episodes[ended] += 1
+            self.first = np.ones(n, dtype=bool)
+        step = task.episode_step
+        self.first &= ~((step == 0) & (self.filled > 0))  # back at step 0: a second episode began
+        idx = np.flatnonzero(self.first & (step < self.steps))
+        self.traces[idx, step[idx]] = task.joint_pos[idx][:, list(self.joint_index.values())]
+        self.filled[idx] = step[idx] + 1
 
     def complete(self) -> np.ndarray:
         return np.flatnonzero(self.filled >= self.steps) if self.filled is not None else np.zeros(0, dtype=np.int64)
@@ -97,8 +96,11 @@ def summarize(task: LeggedTask, outcomes: dict[str, np.ndarray]) -> dict:
         "mean_travel_m": float(np.mean(outcomes["travel"])),
     }
     duration = outcomes["length"] * task.dt
-    cot = metrics.cost_of_transport(outcomes["mean_power"], duration, outcomes["mass"], outcomes["travel"])
+    # per-episode CoT explodes for episodes that barely move: only those that travelled count
+    moved = outcomes["travel"] >= COT_MIN_TRAVEL
+    cot = np.where(moved, metrics.cost_of_transport(outcomes["mean_power"], duration, outcomes["mass"], outcomes["travel"]), np.nan)
     out["cost_of_transport"] = metrics.mean_std(cot)[0]
+    out["cost_of_transport_episodes"] = int(moved.sum())
     if "mean_v_xy_sq_error" in outcomes:
         w = outcomes["length"] / outcomes["length"].sum()  # per-step MSE over all steps
         out["tracking_mse_v_xy"] = float(np.sum(w * outcomes["mean_v_xy_sq_error"]))
@@ -106,7 +108,7 @@ def summarize(task: LeggedTask, outcomes: dict[str, np.ndarray]) -> dict:
     if "success" in outcomes:
         ok = outcomes["success"] > 0
         out["success_rate"] = float(np.mean(ok))
-        out["time_to_completion_s"] = float(np.mean(outcomes["time_to_success"][ok])) if ok.any() else math.nan
+        out["time_to_completion_s"] = float(np.mean(outcomes["time_to_open"][ok])) if ok.any() else math.nan
         out["cost_of_transport_success"] = metrics.mean_std(cot[ok])[0] if ok.any() else math.nan
         out["mean_door_angle"] = float(np.mean(outcomes["door_angle"]))
     return out
@@ -130,6 +132,9 @@ def evaluate(
     if not 0 <= gait_window[0] < gait_window[1]:
         raise ValueError(f"the gait window must be steps [start, end) with 0 <= start < end, got {gait_window}")
     run = run or load_run(run_dir)
+    lag = metrics.half_period_steps(LeggedTask.gait_frequency, run.timestep * run.cfg.env.control.decimation)
+    if run.cfg.task == "stand-dance" and gait_window[1] - gait_window[0] <= lag:
+        raise ValueError(f"the gait window {gait_window} must be longer than the half-period lag of {lag} steps")
     num_envs = max(1, min(num_envs, episodes))
     per_env = math.ceil(episodes / num_envs)
     result: dict = {
@@ -153,9 +158,6 @@ def evaluate(
         task, outcomes = run_episodes(run, env_cfg, per_env, recorder, _every_tenth(progress))
         summary = summarize(task, outcomes)
         if recorder is not None:
-            lag = metrics.half_period_steps(task.gait_frequency, task.dt)
-            if gait_window[1] - gait_window[0] <= lag:
-                raise ValueError(f"the gait window {gait_window} must be longer than the half-period lag of {lag} steps")
             summary["gait"] = recorder.metrics(lag, gait_window) | {"lag_steps": lag, "window_steps": list(gait_window)}
             out_dir.mkdir(parents=True, exist_ok=True)
             np.savez_compressed(out_dir / f"gait_{s}{suffix}.npz", traces=recorder.traces, complete=recorder.complete(), joints=np.array(list(recorder.joint_index)), dt=task.dt)

@@ -64,10 +64,14 @@ def mean_std(values) -> tuple[float, float]:
 
 
 def format_mean_std(values, digits: int = 3) -> str:
-    """"m ± s" over the finite values ("m" for one value, "n/a" for none)."""
+    """"m ± s" over the finite values ("m" for one value), "(k/n)" appended
+    when only k of the n values are finite; "∞" if any is +inf, "n/a" if none
+    is finite."""
     v = np.asarray(list(values), dtype=np.float64)
+    if np.any(v == np.inf):
+        return "∞"
     finite = v[np.isfinite(v)]
     if finite.size == 0:
-        return "∞" if np.any(v == np.inf) else "n/a"
-    v = finite
-    return f"{v.mean():.{digits}g}" if v.size == 1 else f"{v.mean():.{digits}g} ± {v.std():.{digits - 1}g}"
+        return "n/a"
+    text = f"{finite.mean():.{digits}g}" if finite.size == 1 else f"{finite.mean():.{digits}g} ± {finite.std():.{digits - 1}g}"
+    return text if finite.size == v.size else f"{text} ({finite.size}/{v.size})"

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 BACKENDS = ("egl", "osmesa")
+VIDEO_SUFFIXES = (".mp4", ".gif")
 _PROBE = "import mujoco\nwith mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8) as r: r.render()"
 
 
@@ -74,6 +75,8 @@ def play(run_dir: Path, side: str = "right", video: Path | None = None, seconds:
         raise ValueError(f"--side must be right or left, got {side!r}")
     if seconds <= 0 or width < 16 or height < 16:
         raise ValueError("--seconds must be positive and the frame at least 16 x 16 pixels")
+    if video is not None and Path(video).suffix.lower() not in VIDEO_SUFFIXES:
+        raise ValueError(f"--video must end in .mp4 or .gif, got {Path(video).name}")
     backend = choose_gl_backend()
     import mujoco
     import numpy as np

@@ -93,6 +93,33 @@ def _cell(records: list[RunRecord], *keys, scale: float = 1.0, digits: int = 3) 
     return format_mean_std(values, digits)
 
 
+def _expected(r: RunRecord) -> list[tuple[str, str]]:
+    """(command line tail, result name) of what the report can show for a run."""
+    out = [("eval", "eval")]
+    variant = VARIANTS.get(r.algo)
+    if variant is not None and variant.koopman is not None:
+        out.append(("analyze", "analyze"))
+    if r.task == "push-door":
+        out.append(("eval --ood", "eval_ood"))
+    if r.task == "stand-dance":
+        out.append(("sim2sim", "sim2sim"))
+    return out
+
+
+def _iterations(run_dir: Path) -> str:
+    try:
+        return str(checkpointed_iterations(run_dir))
+    except ValueError:
+        return "?"
+
+
+def _sides(records: list[RunRecord], *keys, scale: float = 1.0, digits: int = 3) -> str:
+    """"right / left" cells of an evaluation value."""
+    right = _cell(records, "eval", "sides", "right", *keys, scale=scale, digits=digits)
+    left = _cell(records, "eval", "sides", "left", *keys, scale=scale, digits=digits)
+    return f"{right} / {left}"
+
+
 def _order(algos) -> list[str]:
     known = list(VARIANTS)
     return sorted(algos, key=lambda a: known.index(a) if a in known else len(known))
@@ -110,7 +137,7 @@ def report(paths: list[Path], out: Path) -> Path:
     for r in records:
         by_task[r.task][r.algo].append(r)
     md = ["# skoop report", "", f"{len(records)} run(s); mean ± std over seeds (population std); n/a: not measured for any seed.", ""]
-    missing = sorted({f"`skoop {cmd} {r.path}`" for r in records for cmd, key in (("eval", "eval"), ("analyze", "analyze")) if key not in r.results and not (cmd == "analyze" and VARIANTS[r.algo].koopman is None)})
+    missing = sorted({f"`skoop {command} {r.path}`" for r in records for command, key in _expected(r) if key not in r.results})
     for task, algos in sorted(by_task.items()):
         order = _order(algos)
         md += [f"## {task}", ""]
@@ -119,8 +146,8 @@ def report(paths: list[Path], out: Path) -> Path:
         for a in order:
             rs = algos[a]
             finals = [r.scalars[REWARD_TAG][1][-1] if REWARD_TAG in r.scalars else np.nan for r in rs]
-            iters = [checkpointed_iterations(r.path) for r in rs]
-            rows.append([a, ", ".join(str(r.seed) for r in rs), "/".join(sorted({str(i) for i in iters})), format_mean_std(finals)])
+            iters = [_iterations(r.path) for r in rs]
+            rows.append([a, ", ".join(str(r.seed) for r in rs), "/".join(sorted(set(iters))), format_mean_std(finals)])
         md += ["### Training", ""] + _table(["variant", "seeds", "iterations", "final mean return"], rows) + [""]
         curves = {a: [r.scalars[REWARD_TAG] for r in algos[a] if REWARD_TAG in r.scalars] for a in order}
         if any(curves.values()):
@@ -129,13 +156,13 @@ def report(paths: list[Path], out: Path) -> Path:
         # evaluation
         if any("eval" in r.results for rs in algos.values() for r in rs):
             if task == "push-door":
-                header = ["variant", "SR right [%]", "SR left [%]", "SI [%]", "TTC [s]", "CoT", "OOD SR right [%]", "OOD SR left [%]", "OOD SI [%]"]
+                header = ["variant", "SR right [%]", "SR left [%]", "SI [%]", "TTC right / left [s]", "CoT right / left", "OOD SR right [%]", "OOD SR left [%]", "OOD SI [%]"]
                 rows = [[a,
                          _cell(algos[a], "eval", "sides", "right", "success_rate", scale=100),
                          _cell(algos[a], "eval", "sides", "left", "success_rate", scale=100),
                          _cell(algos[a], "eval", "symmetry_index"),
-                         _cell(algos[a], "eval", "sides", "right", "time_to_completion_s"),
-                         _cell(algos[a], "eval", "sides", "right", "cost_of_transport"),
+                         _sides(algos[a], "time_to_completion_s"),
+                         _sides(algos[a], "cost_of_transport"),
                          _cell(algos[a], "eval_ood", "sides", "right", "success_rate", scale=100),
                          _cell(algos[a], "eval_ood", "sides", "left", "success_rate", scale=100),
                          _cell(algos[a], "eval_ood", "symmetry_index")] for a in order]
@@ -149,12 +176,8 @@ def report(paths: list[Path], out: Path) -> Path:
             md += ["### Evaluation (`skoop eval`)", ""] + _table(header, rows) + [""]
             if task == "stand-dance":
                 header = ["variant", "phase MAE [rad]", "Δθ [rad]", "Δθ_diff [rad]", "envs in window"]
-                rows = [[a,
-                         _cell(algos[a], "eval", "sides", "right", "gait", "phase_mae"),
-                         _cell(algos[a], "eval", "sides", "right", "gait", "delta_theta"),
-                         _cell(algos[a], "eval", "sides", "right", "gait", "delta_theta_diff"),
-                         _cell(algos[a], "eval", "sides", "right", "gait", "envs")] for a in order]
-                md += ["### Gait (rear hip pitch and knee, steady-state window)", ""] + _table(header, rows) + [""]
+                rows = [[a] + [_sides(algos[a], "gait", k) for k in ("phase_mae", "delta_theta", "delta_theta_diff", "envs")] for a in order]
+                md += ["### Gait (rear hip pitch and knee, steady-state window), right turn / left turn", ""] + _table(header, rows) + [""]
                 for a in order:
                     trace = next((r.path / "eval" / "gait_right.npz" for r in algos[a] if (r.path / "eval" / "gait_right.npz").is_file()), None)
                     if trace is not None:
@@ -188,11 +211,15 @@ def report(paths: list[Path], out: Path) -> Path:
         # sim-to-sim
         s2s = [a for a in order if any("sim2sim" in r.results for r in algos[a])]
         if s2s:
-            md += ["### Sim-to-sim tracking MSE (`skoop sim2sim`): v_xy / w_z", ""]
+            md += ["### Sim-to-sim tracking MSE (`skoop sim2sim`): v_xy / w_z (episodes survived)", "",
+                   "A policy that falls early is tracked over fewer steps: read the MSE with the survival.", ""]
             first = next(r for a in s2s for r in algos[a] if "sim2sim" in r.results).results["sim2sim"]["grid"]
             for simulation, grid in first.items():
                 conds = [c for c in grid if c != "settings"]
-                rows = [[c] + [f"{_cell(algos[a], 'sim2sim', 'grid', simulation, c, 'mse_v_xy')} / {_cell(algos[a], 'sim2sim', 'grid', simulation, c, 'mse_w_z')}" for a in s2s] for c in conds]
+                rows = [[c] + [
+                    f"{_cell(algos[a], 'sim2sim', 'grid', simulation, c, 'mse_v_xy')} / {_cell(algos[a], 'sim2sim', 'grid', simulation, c, 'mse_w_z')}"
+                    f" ({_cell(algos[a], 'sim2sim', 'grid', simulation, c, 'survived', scale=100, digits=2)} %)"
+                    for a in s2s] for c in conds]
                 md += [f"{simulation} simulation", ""] + _table(["condition"] + s2s, rows) + [""]
     if missing:
         md += ["## Not measured yet", "", "These runs have no evaluation results; run:", ""] + [f"- {m}" for m in missing] + [""]

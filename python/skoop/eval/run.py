@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import json
+import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +38,7 @@ class LoadedRun:
     normalizer: RunningNormalizer | None
     checkpoint: str
     iteration: int
+    timestep: float  # the training simulation's physics step (s)
 
     @property
     def label(self) -> str:
@@ -65,7 +69,7 @@ def load_run(run_dir: Path | str, checkpoint: Path | None = None) -> LoadedRun:
         trainer.model.load_state_dict(saved["model"])
         trainer.normalizer.load_state_dict(saved["normalizer"])
         model, normalizer = trainer.model.eval(), trainer.normalizer
-    return LoadedRun(run_dir, cfg, actor, model, normalizer, info["checkpoint"], int(info["iteration"]))
+    return LoadedRun(run_dir, cfg, actor, model, normalizer, info["checkpoint"], int(info["iteration"]), float(task.model.opt.timestep))
 
 
 def eval_env_config(cfg: TrainConfig, num_envs: int, seed: int, mirrored: bool = False, ood: bool = False, overrides: list[str] = ()) -> LeggedConfig:
@@ -93,8 +97,10 @@ def sides_to_run(env_cfg: LeggedConfig, side: str) -> tuple[str, ...]:
     return ("right", "left") if env_cfg.mirrored() != env_cfg else ("right",)
 
 
-#: called after every step with (task, actions taken, the states the actions were taken in)
-StepHook = Callable[[LeggedTask, np.ndarray, dict[str, np.ndarray]], None]
+#: called before every step with the task in the state the actions are taken in
+#: (task.episode_step == 0 marks an episode's first state; states after an
+#: episode's last step are never seen: the task resets inside its step)
+StepHook = Callable[[LeggedTask, np.ndarray], None]
 
 
 def run_episodes(
@@ -114,12 +120,11 @@ def run_episodes(
     obs, steps = task.last_obs, 0
     total = episodes_per_env * task.num_envs
     while remaining.any():
-        before = obs
         actions = run.policy(obs)
+        if on_step is not None:
+            on_step(task, actions)
         obs, *_ = task.step(actions)
         steps += 1
-        if on_step is not None:
-            on_step(task, actions, before)
         fin = task.finished
         counted = remaining[fin["ids"]] > 0
         if counted.any():
@@ -134,28 +139,29 @@ def run_episodes(
     return task, {k: np.concatenate(v) for k, v in outcomes.items()}
 
 
+def jsonable(x):
+    """`x` with numpy values as Python ones, NaN as None and infinities as
+    "inf"/"-inf" (which float() reads back): valid JSON."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return x if math.isfinite(x) else None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
 def save_json(obj: dict, path: Path) -> Path:
-    """Write JSON atomically (NaN as null, infinities as "inf"/"-inf", which float() reads back)."""
-    import json
-    import math
-    import os
-
-    def clean(x):
-        if isinstance(x, dict):
-            return {str(k): clean(v) for k, v in x.items()}
-        if isinstance(x, (list, tuple)):
-            return [clean(v) for v in x]
-        if isinstance(x, (np.floating, float)):
-            x = float(x)
-            return x if math.isfinite(x) else None if math.isnan(x) else ("inf" if x > 0 else "-inf")
-        if isinstance(x, np.integer):
-            return int(x)
-        if isinstance(x, np.ndarray):
-            return clean(x.tolist())
-        return x
-
+    """Write `obj` as JSON atomically (see :func:`jsonable`)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(clean(obj), indent=2))
+    tmp.write_text(json.dumps(jsonable(obj), indent=2, allow_nan=False))
     os.replace(tmp, path)
     return path

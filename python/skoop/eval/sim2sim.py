@@ -48,7 +48,7 @@ def simulation_overrides(run: LoadedRun, simulation: str) -> list[str]:
     if simulation != "different":
         raise ValueError(f"unknown simulation {simulation!r}: training or different")
     c = run.cfg.env.control
-    base_dt = run.cfg.env.physics.timestep or 0.005  # the robot model's timestep unless overridden
+    base_dt = run.timestep
     policy_dt = base_dt * c.decimation
     decimation = int(round(policy_dt / DIFFERENT_TIMESTEP))
     lag = lambda substeps: max(1, int(round(substeps * base_dt / DIFFERENT_TIMESTEP)))  # noqa: E731

@@ -1,13 +1,13 @@
 """``skoop sweep``: the ablation (variants x seeds) as parallel training
 processes within the machine's cores, one run directory each
 (OUT/<algo>/seed<k>). Re-running the same command resumes unfinished runs
-from their checkpoints and skips finished ones. Each run's output goes to its
-``train.log``."""
+from their checkpoints and skips finished ones; a directory holding another
+task's, variant's or seed's run is an error, and nothing is ever deleted.
+Each run's output goes to its ``train.log``."""
 
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -16,7 +16,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from skoop.rl.config import VARIANTS
-from skoop.rl.train import checkpointed_iterations
+from skoop.rl.train import checkpointed_iterations, load_config
+
+
+STOP_TIMEOUT_S = 120  # for a trainer to write its checkpoint after Ctrl-C
 
 
 @dataclass
@@ -28,13 +31,23 @@ class Job:
     returncode: int | None = None
 
 
+def _check_existing(job: Job, task: str) -> None:
+    """An existing run directory must hold this job's run."""
+    if not (job.run_dir / "config.yaml").is_file():
+        return
+    cfg = load_config(job.run_dir)
+    if (cfg.task, cfg.algo, cfg.seed) != (task, job.algo, job.seed):
+        raise ValueError(
+            f"{job.run_dir} holds a run of {cfg.task}/{cfg.algo}/seed {cfg.seed}, not {task}/{job.algo}/seed {job.seed}: use another --out"
+        )
+
+
 def command(task: str, job: Job, iterations: int, num_envs: int | None, overrides: list[str]) -> list[str]:
     """The `skoop train` call of a job: a resume where a checkpoint exists."""
     base = [sys.executable, "-m", "skoop.cli", "train", "--iterations", str(iterations)]
     if checkpointed_iterations(job.run_dir) > 0:
         return base + ["--resume", str(job.run_dir)]
-    if job.run_dir.exists():  # a start that never checkpointed: start again
-        shutil.rmtree(job.run_dir)
+    # a start that never checkpointed starts again in the same directory
     cmd = base + ["--task", task, "--algo", job.algo, "--seed", str(job.seed), "--run-dir", str(job.run_dir)]
     if num_envs is not None:
         cmd += ["--num-envs", str(num_envs)]
@@ -63,9 +76,10 @@ def sweep(
         raise ValueError(f"--iterations must be at least 1, got {iterations}")
     parallel = jobs if jobs > 0 else max(1, os.cpu_count() or 1)
     todo: list[Job] = []
-    for algo in algos:
-        for seed in seeds:
+    for algo in dict.fromkeys(algos):  # each (algo, seed) once, in the order given
+        for seed in dict.fromkeys(seeds):
             job = Job(algo, seed, out / algo / f"seed{seed}")
+            _check_existing(job, task)
             if checkpointed_iterations(job.run_dir) >= iterations:
                 print(f"[sweep] {algo} seed {seed}: finished already ({job.run_dir})", flush=True)
             else:
@@ -81,7 +95,10 @@ def sweep(
                 cmd = command(task, job, iterations, num_envs, list(overrides))
                 job.run_dir.mkdir(parents=True, exist_ok=True)
                 log = open(job.run_dir / "train.log", "a")  # noqa: SIM115 (closed with the process)
-                job.process = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"PYTHONUNBUFFERED": "1"})
+                # a session of its own: Ctrl-C reaches the sweep only, which forwards one SIGINT
+                job.process = subprocess.Popen(
+                    cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"PYTHONUNBUFFERED": "1"}, start_new_session=True
+                )
                 log.close()
                 running.append(job)
                 verb = "resuming" if "--resume" in cmd else "starting"
@@ -98,9 +115,14 @@ def sweep(
         # the trainers checkpoint on SIGINT; the same command resumes them
         for job in running:
             job.process.send_signal(signal.SIGINT)
+        saved = 0
         for job in running:
-            job.process.wait()
-        print(f"\n[sweep] interrupted: {len(running)} run(s) checkpointed; run the same command to resume", file=sys.stderr)
+            try:
+                saved += job.process.wait(timeout=STOP_TIMEOUT_S) == 130
+            except subprocess.TimeoutExpired:
+                job.process.kill()
+                print(f"[sweep] {job.algo} seed {job.seed} did not stop within {STOP_TIMEOUT_S} s: killed", file=sys.stderr)
+        print(f"\n[sweep] interrupted: {saved}/{len(running)} running run(s) checkpointed; run the same command to resume", file=sys.stderr)
         return 130
     failed = [j for j in finished if j.returncode != 0]
     print(f"[sweep] {len(finished) - len(failed)}/{total} run(s) finished" + (f", {len(failed)} failed" if failed else ""), flush=True)

@@ -88,14 +88,15 @@ def latest_checkpoint(run_dir: Path) -> Path:
 
 
 def checkpointed_iterations(run_dir: Path) -> int:
-    """Iterations a run has completed and checkpointed (0 without a readable latest.pt)."""
+    """Iterations a run has completed and checkpointed (0 without latest.pt);
+    a ValueError if latest.pt cannot be read."""
     pointer = run_dir / "latest.pt"
     if not pointer.is_file():
         return 0
     try:
         return int(torch.load(pointer, weights_only=False)["iter"]) + 1
-    except Exception:
-        return 0
+    except Exception as e:
+        raise ValueError(f"{pointer} is corrupt ({type(e).__name__}: {e})") from None
 
 
 def train(cfg: TrainConfig, resume: Path | None = None) -> int:

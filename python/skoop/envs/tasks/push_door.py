@@ -68,11 +68,15 @@ class PushDoorConfig(LeggedConfig):
         return replace(self, door=replace(self.door, side="left" if self.door.side == "right" else "right"))
 
 
+def door_opened(travel: np.ndarray, hinge_angle: np.ndarray) -> np.ndarray:
+    """The door part of the success rule: (forward travel > 2 m and hinge > pi/3) or hinge > pi/2 - 0.1."""
+    return ((travel > 2.0) & (hinge_angle > np.pi / 3)) | (hinge_angle > np.pi / 2 - 0.1)
+
+
 def door_success(travel: np.ndarray, hinge_angle: np.ndarray, episode_length: np.ndarray) -> np.ndarray:
-    """TASKS.md's success rule: ((forward travel > 2 m and hinge > pi/3) or
-    hinge > pi/2 - 0.1) and more than 150 steps."""
-    opened = ((travel > 2.0) & (hinge_angle > np.pi / 3)) | (hinge_angle > np.pi / 2 - 0.1)
-    return opened & (episode_length > 150)
+    """TASKS.md's success rule, evaluated at the episode's end: the door opened
+    and the episode lasted more than 150 steps."""
+    return door_opened(travel, hinge_angle) & (episode_length > 150)
 
 
 class PushDoor(LeggedTask):
@@ -112,8 +116,7 @@ class PushDoor(LeggedTask):
         self.door_root = np.zeros((n, 3))
         self.door_corner = np.zeros((n, 3))
         self.door_normal = np.zeros((n, 3))
-        self.first_success_step = np.zeros(n, dtype=np.int64)  # 0: not yet
-        self.successes: list[bool] = []
+        self.first_open_step = np.zeros(n, dtype=np.int64)  # 0: not yet
 
     def randomize_task_parameters(self) -> None:
         d, n = self.cfg.door, self.num_envs
@@ -156,12 +159,12 @@ class PushDoor(LeggedTask):
 
     def reset_task(self, ids: np.ndarray) -> None:
         self.gait_index[ids] = self.rng.uniform(0.0, 1.0, len(ids))  # the phase is re-drawn each episode
-        self.first_success_step[ids] = 0
+        self.first_open_step[ids] = 0
 
     def pre_reward_update(self) -> None:
-        met = door_success(self.base_pos[:, 0] - self.start_pos[:, 0], self.hinge_angle, self.episode_step)
-        first = met & (self.first_success_step == 0)
-        self.first_success_step[first] = self.episode_step[first]
+        opened = door_opened(self.base_pos[:, 0] - self.start_pos[:, 0], self.hinge_angle)
+        first = opened & (self.first_open_step == 0)
+        self.first_open_step[first] = self.episode_step[first]
 
     @property
     def hinge_angle(self) -> np.ndarray:
@@ -236,12 +239,12 @@ class PushDoor(LeggedTask):
 
     def episode_outcomes(self, ids: np.ndarray) -> dict[str, np.ndarray]:
         """Adds success (at the episode's end), the hinge angle, and the time
-        to completion: when the success rule first held (NaN if it never did)."""
+        to completion: when the door was first open (NaN if it never was)."""
         out = super().episode_outcomes(ids)
         out["success"] = door_success(out["travel"], self.hinge_angle[ids], self.episode_step[ids]).astype(np.float64)
         out["door_angle"] = self.hinge_angle[ids].copy()
-        first = self.first_success_step[ids]
-        out["time_to_success"] = np.where(first > 0, first * self.dt, np.nan)
+        first = self.first_open_step[ids]
+        out["time_to_open"] = np.where(first > 0, first * self.dt, np.nan)
         return out
 
     def update_curricula(self, ids: np.ndarray, log: dict) -> None:
@@ -255,7 +258,7 @@ class PushDoor(LeggedTask):
         self.side_left[dst] = ~self.side_left[src]
         for name in ("door_root", "door_corner", "door_normal"):
             getattr(self, name)[dst] = getattr(self, name)[src] * flip
-        self.first_success_step[dst] = self.first_success_step[src]
+        self.first_open_step[dst] = self.first_open_step[src]
         for name in ("door_density", "hinge_friction", "hinge_damping"):
             getattr(self, name)[dst] = getattr(self, name)[src]
         self._place_door(np.concatenate([src, dst]))

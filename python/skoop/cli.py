@@ -38,6 +38,19 @@ def cmd_bench(args: argparse.Namespace) -> int:
     else:
         from skoop.bench import train as suite
     sizes = suite.Sizes.quick() if args.quick else suite.Sizes()
+    if args.num_envs:
+        import dataclasses
+
+        if "num_envs" not in {f.name for f in dataclasses.fields(sizes)}:
+            raise ValueError(f"--num-envs does not apply to the {args.suite} benchmark")
+        n = (args.num_envs,) if isinstance(sizes.num_envs, tuple) else args.num_envs
+        sizes = dataclasses.replace(sizes, num_envs=n)
+    if args.iterations:
+        import dataclasses
+
+        if "iterations" not in {f.name for f in dataclasses.fields(sizes)}:
+            raise ValueError(f"--iterations does not apply to the {args.suite} benchmark")
+        sizes = dataclasses.replace(sizes, iterations=args.iterations)
     progress = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     results = suite.run(sizes, seed=args.seed, threads=args.threads, progress=progress)
     print(common.format_table(results))
@@ -218,6 +231,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="small sizes (seconds instead of a minute)")
     p.add_argument("--threads", type=int, default=0, help="threads (native, env: default all cores; nn: torch threads, default 1)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--num-envs", type=int, dest="num_envs", help="train, env: the number of envs (train default 256)")
+    p.add_argument("--iterations", type=int, help="train: timed rounds (default 6)")
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)
 

@@ -208,3 +208,28 @@ def test_a_short_skoop_run_learns(tmp_path):
     assert len(returns) == 40
     early, late = returns[4:10].mean(), returns[-5:].mean()  # iterations 5-10: episodes have settled
     assert late > 1.5 * early, (early, late, returns.round(4).tolist())
+
+
+def test_minibatches_see_the_latent_of_the_updated_koopman_model(tmp_path):
+    """PPO's minibatches get the latent of the Koopman model as it is after
+    this iteration's Koopman update, as if recomputed in every minibatch."""
+    runner = build(tiny(), tmp_path)
+    runner.warm_up()
+    alg, k = runner.alg, runner.alg.koopman
+    seen = []
+    real_forward = type(alg.critic).forward
+
+    def spy(self, obs, *args, **kw):
+        if self.stored_latent_is_current:  # inside PPO's epochs
+            seen.append((obs["koopman_latent"].clone(), self.latent(obs)))
+        return real_forward(self, obs, *args, **kw)
+
+    type(alg.critic).forward = spy
+    try:
+        runner.learn(1)
+    finally:
+        type(alg.critic).forward = real_forward
+    assert len(seen) == alg.num_learning_epochs * alg.num_mini_batches
+    for stored, recomputed in seen:
+        torch.testing.assert_close(stored, recomputed)
+    assert not alg.critic.stored_latent_is_current

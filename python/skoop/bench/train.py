@@ -1,5 +1,5 @@
 """Seconds per training iteration of ppo, ppo-eqic and skoop, same envs, steps
-and widths, measured one after another in the same run; and ppo's rollout
+and widths, measured in turns in the same run; and ppo's rollout
 throughput against the raw physics ceiling. Run with ``skoop bench train``.
 
 The paper's ratios on an A100 with Isaac Gym: ppo-eqic 1.135x ppo, skoop 1.34x.
@@ -30,7 +30,7 @@ from skoop.rl.train import build
 class Sizes:
     task: str = "stand-dance"
     num_envs: int = 256
-    iterations: int = 6  # timed, after one untimed
+    iterations: int = 6  # timed rounds (one iteration of each variant), after one untimed
     algos: tuple[str, ...] = ("ppo", "ppo-eqic", "skoop")
 
     @classmethod
@@ -38,32 +38,51 @@ class Sizes:
         return cls(num_envs=16, iterations=2)
 
 
-def _seconds_per_iteration(task: str, algo: str, num_envs: int, iterations: int, threads: int, overrides: list[str]) -> tuple[float, float]:
-    """(seconds per iteration, rollout env-steps per second)."""
+def _runner(task: str, algo: str, num_envs: int, threads: int, overrides: list[str], run_dir: Path):
+    """A runner past its warm-up and one untimed iteration, with checkpoints off
+    (a bench measures iterations, not disk writes)."""
     cfg = apply_overrides(default_config(task, algo), [f"num_envs={num_envs}", f"torch_threads={threads or 1}", *overrides])
+    runner = build(cfg, run_dir)
+    runner.save = lambda *args, **kw: None
+    runner.collect_times = []
+    real_log = runner.logger.log
+    runner.logger.log = lambda **kw: (runner.collect_times.append(kw["collect_time"]), real_log(**kw))[1]
+    runner.total_iterations = 10**6
+    runner.warm_up()
+    runner.learn(1)
+    return runner, cfg
+
+
+def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Callable[[str], None]) -> tuple[dict, dict]:
+    """Median seconds per iteration and rollout env-steps/s per variant. The
+    variants take turns, one iteration each, in a rotating order, so that a
+    change of load on a shared machine hits them alike."""
+    algos = list(sizes.algos)
     with tempfile.TemporaryDirectory() as d, contextlib.redirect_stdout(io.StringIO()):
-        runner = build(cfg, Path(d))
-        runner.total_iterations = iterations + 1
-        runner.warm_up()
-        times: list[tuple[float, float]] = []
-        runner.iteration_callbacks.append(lambda r, it, *_: times.append((time.perf_counter(), r.logger.tot_time)))
-        start = time.perf_counter()
-        collect: list[float] = []
-        real_log = runner.logger.log
-        runner.logger.log = lambda **kw: (collect.append(kw["collect_time"]), real_log(**kw))[1]
-        runner.learn(iterations + 1)
-    ends = [start] + [t for t, _ in times]
-    per_it = float(np.median(np.diff(ends)[1:]))  # the first iteration is untimed
-    steps = cfg.ppo.num_steps_per_env * num_envs / float(np.median(collect[1:]))
-    return per_it, steps
+        runners = {}
+        for algo in algos:
+            progress(f"[bench train] building {algo} on {sizes.task}, {sizes.num_envs} envs ...")
+            runners[algo] = _runner(sizes.task, algo, sizes.num_envs, threads, overrides, Path(d) / algo)
+        times: dict[str, list[float]] = {a: [] for a in algos}
+        for i in range(sizes.iterations):
+            order = algos[i % len(algos):] + algos[: i % len(algos)]
+            for algo in order:
+                start = time.perf_counter()
+                runners[algo][0].learn(1)
+                times[algo].append(time.perf_counter() - start)
+            progress(f"[bench train] round {i + 1}/{sizes.iterations}: " + ", ".join(f"{a} {times[a][-1]:.2f} s" for a in algos))
+    per_it = {a: float(np.median(times[a])) for a in algos}
+    rollout = {}
+    for algo, (runner, cfg) in runners.items():
+        rollout[algo] = cfg.ppo.num_steps_per_env * sizes.num_envs / float(np.median(runner.collect_times[1:]))
+    return per_it, rollout
 
 
 def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
     overrides = [f"seed={seed}"] + (["model.hidden_dims=32,32", "koopman.hidden_dims=32,32", "koopman.batch_size=64", "koopman.replay_capacity=2000"] if sizes.num_envs < 64 else [])
-    per_it, rollout = {}, {}
-    for algo in sizes.algos:
-        progress(f"[bench train] {algo} on {sizes.task}, {sizes.num_envs} envs ...")
-        per_it[algo], rollout[algo] = _seconds_per_iteration(sizes.task, algo, sizes.num_envs, sizes.iterations, threads, overrides)
+    if "ppo" not in sizes.algos:
+        raise ValueError("the train benchmark needs ppo, its baseline")
+    per_it, rollout = _interleaved(sizes, threads, overrides, progress)
     results = []
     goals = {"ppo-eqic": 1.05, "skoop": 1.10}
     for algo in sizes.algos:

@@ -101,7 +101,7 @@ def analyze(
     ab = invariant_mode_ablation(model, normalizer, *data["right"])
     result["invariant_mode"] = {"eigenvalue": [ab.eigenvalue.real, ab.eigenvalue.imag], "abs": abs(ab.eigenvalue), "full": ab.full, "removed": ab.removed, "only": ab.only}
     out = run.run_dir / "eval"
-    plots.eigenvalues([(f"{run.cfg.algo} (n={n})", spec.eigenvalues)], out / "eigenvalues.png", f"eigenvalues of A: {run.label}")
+    plots.eigenvalues([(f"{run.cfg.algo} (n={n})", spec.eigenvalues)], out / "eigenvalues.png", f"eigenvalues of A, {run.label}")
     save_json(result, out / "analyze.json")
     return result
 

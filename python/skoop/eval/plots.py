@@ -45,23 +45,27 @@ def joint_angles(traces: np.ndarray, names: list[str], dt: float, window: tuple[
 
 
 def eigenvalues(series: list[tuple[str, np.ndarray]], path: Path, title: str) -> Path:
-    """Eigenvalues of A in the complex plane with the unit circle."""
+    """Eigenvalues of A in the complex plane with the unit circle, and a zoom
+    on the neighbourhood of 1 where a learned Koopman spectrum crowds."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(5.2, 5.2))
-    theta = np.linspace(0, 2 * np.pi, 400)
-    ax.plot(np.cos(theta), np.sin(theta), color="0.4", lw=1, label="|λ| = 1")
-    for label, ev in series:
-        ev = np.asarray(ev)
-        ax.scatter(ev.real, ev.imag, s=10, alpha=0.7, label=label)
+    fig, (full, zoom) = plt.subplots(1, 2, figsize=(10, 5.2))
+    theta = np.linspace(0, 2 * np.pi, 2000)
     lim = max(1.1, max((float(np.abs(np.asarray(ev)).max()) * 1.05 for _, ev in series), default=1.1))
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
-    ax.set_aspect("equal")
-    ax.set_xlabel("Re λ")
-    ax.set_ylabel("Im λ")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower left")
-    ax.set_title(title)
+    for ax, (x0, x1, y0, y1) in ((full, (-lim, lim, -lim, lim)), (zoom, (0.8, max(1.1, lim), -0.2, 0.2))):
+        ax.plot(np.cos(theta), np.sin(theta), color="0.4", lw=1, label="|λ| = 1")
+        for label, ev in series:
+            ev = np.asarray(ev)
+            ax.scatter(ev.real, ev.imag, s=12, alpha=0.7, label=label)
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal")
+        ax.set_xlabel("Re λ")
+        ax.set_ylabel("Im λ")
+        ax.grid(alpha=0.3)
+    full.legend(fontsize=8, loc="lower left")
+    full.set_title("all eigenvalues", fontsize=10)
+    zoom.set_title("near λ = 1", fontsize=10)
+    fig.suptitle(title, fontsize=11)
     return _save(fig, path)
 
 

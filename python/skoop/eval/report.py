@@ -214,13 +214,15 @@ def report(paths: list[Path], out: Path) -> Path:
             md += ["### Sim-to-sim tracking MSE (`skoop sim2sim`): v_xy / w_z (episodes survived)", "",
                    "A policy that falls early is tracked over fewer steps: read the MSE with the survival.", ""]
             first = next(r for a in s2s for r in algos[a] if "sim2sim" in r.results).results["sim2sim"]["grid"]
+            have = {a: [r for r in algos[a] if "sim2sim" in r.results] for a in s2s}  # seeds measured
+            columns = [a if len(have[a]) == len(algos[a]) else f"{a} ({len(have[a])}/{len(algos[a])} seeds)" for a in s2s]
             for simulation, grid in first.items():
                 conds = [c for c in grid if c != "settings"]
                 rows = [[c] + [
-                    f"{_cell(algos[a], 'sim2sim', 'grid', simulation, c, 'mse_v_xy')} / {_cell(algos[a], 'sim2sim', 'grid', simulation, c, 'mse_w_z')}"
-                    f" ({_cell(algos[a], 'sim2sim', 'grid', simulation, c, 'survived', scale=100, digits=2)} %)"
+                    f"{_cell(have[a], 'sim2sim', 'grid', simulation, c, 'mse_v_xy')} / {_cell(have[a], 'sim2sim', 'grid', simulation, c, 'mse_w_z')}"
+                    f" ({_cell(have[a], 'sim2sim', 'grid', simulation, c, 'survived', scale=100, digits=2)} %)"
                     for a in s2s] for c in conds]
-                md += [f"{simulation} simulation", ""] + _table(["condition"] + s2s, rows) + [""]
+                md += [f"{simulation} simulation", ""] + _table(["condition"] + columns, rows) + [""]
     if missing:
         md += ["## Not measured yet", "", "These runs have no evaluation results; run:", ""] + [f"- {m}" for m in missing] + [""]
     path = out / "report.md"

@@ -51,6 +51,8 @@ class _RepAction(nn.Module):
         super().__init__()
         self.order = rep.group.order
         self.signed = rep.is_signed_permutation
+        # rho(identity) = I: skipping it halves the gathers of a C2 weight build
+        self.identities = {g for g in rep.group.elements if np.array_equal(rep.matrix(g), np.eye(rep.dim))}
         for g in rep.group.elements:
             if self.signed:
                 nat = rep.native(g)
@@ -66,12 +68,16 @@ class _RepAction(nn.Module):
 
     def left(self, g: int, x: torch.Tensor) -> torch.Tensor:
         """rho(g) @ x for x of shape (d, k)."""
+        if g in self.identities:
+            return x
         if self.signed:
             return x[getattr(self, f"perm_{g}")] * getattr(self, f"signs_{g}").to(x.dtype)[:, None]
         return getattr(self, f"matrix_{g}").to(x.dtype) @ x
 
     def right(self, g: int, x: torch.Tensor) -> torch.Tensor:
         """x @ rho(g) for x of shape (k, d): column j takes column p^-1(j) of x."""
+        if g in self.identities:
+            return x
         if self.signed:
             return x[:, getattr(self, f"inv_{g}")] * getattr(self, f"inv_signs_{g}").to(x.dtype)
         return x @ getattr(self, f"matrix_{g}").to(x.dtype)

@@ -4,8 +4,9 @@ PPO owns RND), and the critic model that reads the Koopman latent.
 Data flow per env step: the sampled action u_k is written into the
 observation TensorDict ("koopman_action"), so it is stored with the
 observations; the critic computes its latent from x_k ("koopman") and u_k
-with the current autoencoder on every call, at rollout time and inside every
-PPO minibatch, and never stores it. (x_k, u_k, episode start) go into the
+with the current autoencoder at rollout time, and again for every stored
+transition after each Koopman update, before PPO's minibatches (the model does
+not change during them, so this equals recomputing it in every minibatch). (x_k, u_k, episode start) go into the
 Koopman replay; each iteration runs K Koopman minibatches before PPO's update.
 """
 
@@ -27,18 +28,26 @@ LATENT, ACTION, STATE = "koopman_latent", "koopman_action", "koopman"
 
 
 class KoopmanCritic(MLPModel):
-    """rsl-rl-lib's MLPModel whose input group "koopman_latent" is filled, on
-    every forward, by the Koopman model: z_{k+1} = A f(x_k) + B u_k when
-    ``predict``, else z_k = f(x_k); detached."""
+    """rsl-rl-lib's MLPModel whose input group "koopman_latent" is filled by
+    the current Koopman model: z_{k+1} = A f(x_k) + B u_k when ``predict``,
+    else z_k = f(x_k); detached. It is computed on every forward, except while
+    ``stored_latent_is_current``: SkoopPPO sets that during PPO's epochs, where
+    the Koopman model does not change and the stored latent was recomputed
+    with it once for the whole rollout."""
 
     koopman: KoopmanTrainer | None = None  # set by SkoopPPO once both exist
     predict: bool = True
+    stored_latent_is_current: bool = False
 
     def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False):
         if self.koopman is None:
             raise RuntimeError("KoopmanCritic used before SkoopPPO attached its Koopman trainer")
-        obs[LATENT] = self.koopman.latent(obs[STATE], obs[ACTION] if self.predict else None)
+        if not self.stored_latent_is_current:
+            obs[LATENT] = self.latent(obs)
         return super().forward(obs, masks=masks, hidden_state=hidden_state, stochastic_output=stochastic_output)
+
+    def latent(self, obs: TensorDict) -> torch.Tensor:
+        return self.koopman.latent(obs[STATE], obs[ACTION] if self.predict else None)
 
 
 class SkoopPPO(PPO):
@@ -114,7 +123,19 @@ class SkoopPPO(PPO):
         koopman_losses: dict[str, float] = {}
         if self.koopman is not None and self.koopman.ready:
             koopman_losses = self.koopman.update(self.iteration)
-        loss_dict, stats_dict = super().update()
+        if self.koopman is None:
+            loss_dict, stats_dict = super().update()
+        else:
+            # the Koopman model is fixed from here to the end of PPO's epochs: the
+            # latent of every stored transition, once, instead of in every minibatch
+            stored = self.storage.observations
+            flat = stored.view(-1)
+            stored[LATENT] = self.critic.latent(flat).view(*stored.batch_size, -1)
+            self.critic.stored_latent_is_current = True
+            try:
+                loss_dict, stats_dict = super().update()
+            finally:
+                self.critic.stored_latent_is_current = False
         loss_dict.update({k.replace("koopman/", "koopman_"): v for k, v in koopman_losses.items() if k != "koopman/beta"})
         if self.koopman is not None:
             a, _ = self.koopman.model.matrices()

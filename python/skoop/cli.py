@@ -301,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("play", help="render a rollout of the policy to MP4 or GIF (offscreen OpenGL)")
     p.add_argument("run_dir", metavar="RUN_DIR")
-    p.add_argument("--side", default="right", choices=["right", "left"])
+    p.add_argument("--side", default="right", choices=["right", "left", "both"], help="both: the task and its mirror side by side")
     p.add_argument("--video", help="output .mp4 or .gif (default RUN_DIR/eval/play_<side>.mp4)")
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--width", type=int, default=640)

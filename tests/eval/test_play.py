@@ -14,7 +14,7 @@ def play(*args, env=None):
     return subprocess.run([sys.executable, "-m", "skoop.cli", "play", *map(str, args)], capture_output=True, text=True, timeout=600, env=env)
 
 
-def test_renders_the_left_door_to_mp4_and_gif(runs, tmp_path):
+def test_renders_the_doors_to_mp4_and_gif(runs, tmp_path):
     run = runs["push-door"]
     mp4, gif = tmp_path / "door.mp4", tmp_path / "door.gif"
     res = play(run, "--side", "left", "--seconds", "0.3", "--width", "160", "--height", "120", "--video", mp4)
@@ -24,10 +24,17 @@ def test_renders_the_left_door_to_mp4_and_gif(runs, tmp_path):
         first = reader.get_data(0)
     assert first.shape == (120, 160, 3)
     assert np.std(first) > 5  # an image, not a blank frame
-    res = play(run, "--seconds", "0.2", "--width", "64", "--height", "48", "--video", gif)
+    res = play(run, "--side", "both", "--seconds", "0.2", "--width", "64", "--height", "48", "--video", gif)
     assert res.returncode == 0, res.stderr
     with imageio.get_reader(gif) as reader:
-        assert reader.get_data(0).shape[:2] == (48, 64)
+        both = reader.get_data(0)
+    assert both.shape[:2] == (48, 128)  # right and left side by side
+    # the right half is the right door's first frame, rendered alone
+    right = tmp_path / "right.gif"
+    assert play(run, "--seconds", "0.2", "--width", "64", "--height", "48", "--video", right).returncode == 0
+    with imageio.get_reader(right) as reader:
+        alone = reader.get_data(0)
+    assert np.abs(both[:, :64, :3].astype(int) - alone[:, :, :3].astype(int)).mean() < 2  # GIF palettes may differ a little
 
 
 def test_no_gl_backend_is_a_clear_error(runs, tmp_path):

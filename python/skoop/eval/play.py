@@ -70,23 +70,38 @@ def write_video(frames: list, path: Path, fps: float) -> Path:
 
 
 def play(run_dir: Path, side: str = "right", video: Path | None = None, seconds: float = 10.0, width: int = 640, height: int = 480, seed: int = 0) -> Path:
-    """Render `seconds` of the policy; returns the video's path (default RUN_DIR/eval/play_<side>.mp4)."""
-    if side not in ("right", "left"):
-        raise ValueError(f"--side must be right or left, got {side!r}")
+    """Render `seconds` of the policy; returns the video's path (default
+    RUN_DIR/eval/play_<side>.mp4). ``side="both"`` puts the task and its mirror
+    image side by side (the same seed, so the same draws mirrored where the
+    task's draws are symmetric)."""
+    if side not in ("right", "left", "both"):
+        raise ValueError(f"--side must be right, left or both, got {side!r}")
     if seconds <= 0 or width < 16 or height < 16:
         raise ValueError("--seconds must be positive and the frame at least 16 x 16 pixels")
     if video is not None and Path(video).suffix.lower() not in VIDEO_SUFFIXES:
         raise ValueError(f"--video must end in .mp4 or .gif, got {Path(video).name}")
     backend = choose_gl_backend()
+    import numpy as np
+
+    from skoop.eval.run import load_run
+
+    run = load_run(run_dir)
+    video = Path(video or run.run_dir / "eval" / f"play_{side}.mp4")
+    sides = ("right", "left") if side == "both" else (side,)
+    clips = [_render(run, s, seconds, width, height, seed) for s in sides]
+    frames = [np.concatenate(f, axis=1) for f in zip(*clips)]
+    print(f"[play] {run.label}, {' and '.join(sides)}: {len(frames)} frames rendered with MUJOCO_GL={backend}", flush=True)
+    return write_video(frames, video, 1.0 / (run.timestep * run.cfg.env.control.decimation))
+
+
+def _render(run, side: str, seconds: float, width: int, height: int, seed: int) -> list:
     import mujoco
     import numpy as np
 
     from skoop.envs import make_task
     from skoop.eval.evaluate import STAND_DANCE_COMMANDS
-    from skoop.eval.run import eval_env_config, load_run
+    from skoop.eval.run import eval_env_config
 
-    run = load_run(run_dir)
-    video = video or run.run_dir / "eval" / f"play_{side}.mp4"
     overrides = [f"env.commands.fixed={','.join(map(str, STAND_DANCE_COMMANDS))}"] if run.cfg.task == "stand-dance" else []
     task = make_task(run.cfg.task, eval_env_config(run.cfg, 1, seed, mirrored=side == "left", overrides=overrides), run.cfg.robot)
     model = task.model
@@ -107,5 +122,4 @@ def play(run_dir: Path, side: str = "right", video: Path | None = None, seconds:
             camera.lookat[:] = np.array([data.qpos[0] + 0.3, data.qpos[1], 0.4])
             renderer.update_scene(data, camera=camera)
             frames.append(renderer.render().copy())
-    print(f"[play] {run.label}, {side} side: {len(frames)} frames rendered with MUJOCO_GL={backend}", flush=True)
-    return write_video(frames, Path(video), 1.0 / task.dt)
+    return frames

@@ -6,6 +6,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from skoop.cli import main
 from skoop.rl.train import checkpointed_iterations, load_config
 
@@ -50,16 +52,23 @@ def test_a_directory_of_another_run_is_refused(runs, tmp_path, capsys):
     assert "holds a run of walk-slope/ppo/seed 0" in capsys.readouterr().err
 
 
-def test_ctrl_c_checkpoints_the_running_jobs(tmp_path):
+def _ignore_sigint():  # what a shell does to a background job
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])
+def test_stopping_checkpoints_the_running_jobs(tmp_path, stop):
+    """Ctrl-C in a terminal, or `kill` of a background sweep (SIGINT ignored)."""
     out = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "skoop.cli", "sweep", "--task", "stand-dance", "--algos", "ppo", "--seeds", "0", "--iterations", "100000", "--out", str(out), *TINY]
-    sweep = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    background = _ignore_sigint if stop == signal.SIGTERM else None
+    sweep = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=background)
     log = out / "ppo" / "seed0" / "train.log"
     deadline = time.monotonic() + 300
     while not (log.is_file() and "[it " in log.read_text()):
         assert time.monotonic() < deadline and sweep.poll() is None, "the run did not start"
         time.sleep(0.2)
-    sweep.send_signal(signal.SIGINT)  # what Ctrl-C sends the sweep (its trainers run in sessions of their own)
+    sweep.send_signal(stop)  # the trainers run in sessions of their own: the sweep forwards the stop
     _, err = sweep.communicate(timeout=300)
     assert sweep.returncode == 130
     assert "1/1 running run(s) checkpointed" in err

@@ -92,15 +92,25 @@ def test_a_resumed_run_has_the_state_it_was_saved_with(tmp_path):
     assert torch.equal(torch.get_rng_state(), saved["rng"]["torch"])
 
 
-def test_kill_and_resume(tmp_path):
-    """SIGINT mid-run writes a checkpoint; --resume continues to the total."""
+def _ignore_sigint():  # what a shell does to a background job
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("stop", ["SIGINT", "SIGTERM in the background"])
+def test_kill_and_resume(tmp_path, stop):
+    """Ctrl-C, or SIGTERM where SIGINT is ignored (a background job, a
+    scheduler's stop), mid-run writes a checkpoint; --resume continues to the total."""
     cmd = [sys.executable, "-m", "skoop.cli", "train", "--run-dir", str(tmp_path), "--iterations", "200", *TINY, "save_interval=1000"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    background = stop != "SIGINT"
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        preexec_fn=_ignore_sigint if background else None,
+    )
     lines = []
     for line in proc.stdout:
         lines.append(line)
         if line.startswith("[it     3/"):
-            proc.send_signal(signal.SIGINT)
+            proc.send_signal(signal.SIGTERM if background else signal.SIGINT)
             break
     out, _ = proc.communicate(timeout=120)
     assert proc.returncode == EXIT_INTERRUPTED, "".join(lines) + out

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from skoop.rl.config import VARIANTS
-from skoop.rl.train import checkpointed_iterations, load_config
+from skoop.rl.train import checkpointed_iterations, load_config, terminate_as_interrupt
 
 
 STOP_TIMEOUT_S = 120  # for a trainer to write its checkpoint after Ctrl-C
@@ -55,6 +55,7 @@ def command(task: str, job: Job, iterations: int, num_envs: int | None, override
     return cmd + ["env.sim_threads=1", "torch_threads=1", *overrides]
 
 
+@terminate_as_interrupt()  # a `kill` of the sweep stops and checkpoints its runs too
 def sweep(
     task: str,
     algos: list[str],
@@ -95,7 +96,7 @@ def sweep(
                 cmd = command(task, job, iterations, num_envs, list(overrides))
                 job.run_dir.mkdir(parents=True, exist_ok=True)
                 log = open(job.run_dir / "train.log", "a")  # noqa: SIM115 (closed with the process)
-                # a session of its own: Ctrl-C reaches the sweep only, which forwards one SIGINT
+                # a session of its own: Ctrl-C reaches the sweep only, which forwards one stop signal
                 job.process = subprocess.Popen(
                     cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"PYTHONUNBUFFERED": "1"}, start_new_session=True
                 )
@@ -112,9 +113,10 @@ def sweep(
                     print(f"[sweep] {len(finished)}/{total} {job.algo} seed {job.seed}: {state} after {time.monotonic() - start:.0f} s", flush=True)
             time.sleep(poll_s)
     except KeyboardInterrupt:
-        # the trainers checkpoint on SIGINT; the same command resumes them
+        # the trainers checkpoint on SIGTERM as on Ctrl-C (SIGINT may be ignored
+        # in background jobs); the same command resumes them
         for job in running:
-            job.process.send_signal(signal.SIGINT)
+            job.process.send_signal(signal.SIGTERM)
         saved = 0
         for job in running:
             try:

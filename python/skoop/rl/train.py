@@ -15,8 +15,10 @@ import contextlib
 import io
 import json
 import platform
+import signal
 import subprocess
 import sys
+import threading
 import time
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -99,6 +101,26 @@ def checkpointed_iterations(run_dir: Path) -> int:
         raise ValueError(f"{pointer} is corrupt ({type(e).__name__}: {e})") from None
 
 
+@contextlib.contextmanager
+def terminate_as_interrupt():
+    """SIGTERM (a scheduler's or `kill`'s stop) handled like Ctrl-C, so that it
+    checkpoints too, also where SIGINT is ignored (a background job). Usable
+    as a decorator."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@terminate_as_interrupt()
 def train(cfg: TrainConfig, resume: Path | None = None) -> int:
     """Train (or resume) and return the process exit code."""
     run_dir = resume or Path(cfg.run_dir or default_run_dir(cfg))

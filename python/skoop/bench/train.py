@@ -53,8 +53,9 @@ def _runner(task: str, algo: str, num_envs: int, threads: int, overrides: list[s
     return runner, cfg
 
 
-def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Callable[[str], None]) -> tuple[dict, dict]:
-    """Median seconds per iteration and rollout env-steps/s per variant. The
+def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Callable[[str], None]) -> tuple[dict, dict, dict]:
+    """Median seconds per iteration, median per-round ratio to ppo, and
+    rollout env-steps/s per variant. The
     variants take turns, one iteration each, in a rotating order, so that a
     change of load on a shared machine hits them alike."""
     algos = list(sizes.algos)
@@ -72,23 +73,26 @@ def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Cal
                 times[algo].append(time.perf_counter() - start)
             progress(f"[bench train] round {i + 1}/{sizes.iterations}: " + ", ".join(f"{a} {times[a][-1]:.2f} s" for a in algos))
     per_it = {a: float(np.median(times[a])) for a in algos}
+    # each round's variants ran back to back: the median of the per-round
+    # ratios is robust to the load drifting between rounds
+    ratio = {a: float(np.median(np.asarray(times[a]) / np.asarray(times["ppo"]))) for a in algos}
     rollout = {}
     for algo, (runner, cfg) in runners.items():
         rollout[algo] = cfg.ppo.num_steps_per_env * sizes.num_envs / float(np.median(runner.collect_times[1:]))
-    return per_it, rollout
+    return per_it, ratio, rollout
 
 
 def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
     overrides = [f"seed={seed}"] + (["model.hidden_dims=32,32", "koopman.hidden_dims=32,32", "koopman.batch_size=64", "koopman.replay_capacity=2000"] if sizes.num_envs < 64 else [])
     if "ppo" not in sizes.algos:
         raise ValueError("the train benchmark needs ppo, its baseline")
-    per_it, rollout = _interleaved(sizes, threads, overrides, progress)
+    per_it, ratios, rollout = _interleaved(sizes, threads, overrides, progress)
     results = []
     goals = {"ppo-eqic": 1.05, "skoop": 1.10}
     for algo in sizes.algos:
         if algo == "ppo":
             continue
-        ratio = per_it[algo] / per_it["ppo"]
+        ratio = ratios[algo]
         results.append(
             Result(
                 case=f"{algo} vs ppo: seconds per iteration, {sizes.task}, {sizes.num_envs} envs x 24 steps",

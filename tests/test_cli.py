@@ -44,7 +44,13 @@ def test_unknown_command_is_a_usage_error(capsys):
 
 def test_console_script_is_on_path():
     done = subprocess.run(["skoop", "--help"], capture_output=True, text=True, check=True)
-    assert "bench" in done.stdout
+    for command in ("train", "export", "eval", "analyze", "sim2sim", "sweep", "report", "play", "bench", "check-symmetry"):
+        assert command in done.stdout, command
+
+
+def test_bench_sizes_that_do_not_apply_are_refused(capsys):
+    assert cli.main(["bench", "nn", "--quick", "--num-envs", "8"]) == 2
+    assert "--num-envs does not apply to the nn benchmark" in capsys.readouterr().err
 
 
 def test_module_entry_point():

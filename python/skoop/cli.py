@@ -231,7 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="small sizes (seconds instead of a minute)")
     p.add_argument("--threads", type=int, default=0, help="threads (native, env: default all cores; nn: torch threads, default 1)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--num-envs", type=int, dest="num_envs", help="train, env: the number of envs (train default 256)")
+    p.add_argument("--num-envs", type=int, dest="num_envs", help="native, env, train: the number of envs (train default 256)")
     p.add_argument("--iterations", type=int, help="train: timed rounds (default 6)")
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)

@@ -21,7 +21,7 @@ import numpy as np
 
 from skoop.envs import LeggedTask
 from skoop.eval import plots
-from skoop.eval.evaluate import STAND_DANCE_COMMANDS
+from skoop.eval.evaluate import command_overrides
 from skoop.eval.run import LoadedRun, eval_env_config, load_run, run_episodes, save_json, sides_to_run
 from skoop.koopman import controllability, invariant_mode_ablation, mirror_windows, prediction_errors, spectrum, windows
 from skoop.symmetry import C2
@@ -86,7 +86,7 @@ def analyze(
     }
     num_envs = max(1, min(num_envs, episodes))
     per_env = math.ceil(episodes / num_envs)
-    overrides = [f"env.commands.fixed={','.join(map(str, STAND_DANCE_COMMANDS))}"] if run.cfg.task == "stand-dance" else []
+    overrides = command_overrides(run.cfg.task)
     data = {}
     for side in sides_to_run(eval_env_config(run.cfg, 1, seed, overrides=overrides), "both"):
         if progress:

@@ -30,6 +30,11 @@ from skoop.robots import RobotSpec, get_robot
 
 #: stand-dance evaluation commands: v_x, v_y, heading offset (the reference's play setting)
 STAND_DANCE_COMMANDS = (0.0, 0.0, math.pi / 2)
+def command_overrides(task: str) -> list[str]:
+    """The evaluation commands of a task as env settings (stand-dance's fixed turn)."""
+    return [f"env.commands.fixed={','.join(map(str, STAND_DANCE_COMMANDS))}"] if task == "stand-dance" else []
+
+
 GAIT_WINDOW = (100, 500)  # steps; the reference's steady-state window
 GAIT_JOINTS = ("thigh", "calf")  # rear hip pitch and knee
 COT_MIN_TRAVEL = 0.5  # m of forward travel for an episode's cost of transport to count
@@ -144,9 +149,7 @@ def evaluate(
     }
     out_dir = run.run_dir / "eval"
     suffix = "_ood" if ood else ""
-    overrides = list(overrides)
-    if run.cfg.task == "stand-dance":
-        overrides = [f"env.commands.fixed={STAND_DANCE_COMMANDS[0]},{STAND_DANCE_COMMANDS[1]},{STAND_DANCE_COMMANDS[2]}"] + overrides
+    overrides = command_overrides(run.cfg.task) + list(overrides)
     sides = sides_to_run(eval_env_config(run.cfg, 1, seed, overrides=overrides), side)
     if side == "both" and len(sides) == 1 and progress:
         progress(f"[eval] {run.cfg.task}'s mirrored task is the task itself: evaluating one side")

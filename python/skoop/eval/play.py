@@ -99,11 +99,10 @@ def _render(run, side: str, seconds: float, width: int, height: int, seed: int) 
     import numpy as np
 
     from skoop.envs import make_task
-    from skoop.eval.evaluate import STAND_DANCE_COMMANDS
+    from skoop.eval.evaluate import command_overrides
     from skoop.eval.run import eval_env_config
 
-    overrides = [f"env.commands.fixed={','.join(map(str, STAND_DANCE_COMMANDS))}"] if run.cfg.task == "stand-dance" else []
-    task = make_task(run.cfg.task, eval_env_config(run.cfg, 1, seed, mirrored=side == "left", overrides=overrides), run.cfg.robot)
+    task = make_task(run.cfg.task, eval_env_config(run.cfg, 1, seed, mirrored=side == "left", overrides=command_overrides(run.cfg.task)), run.cfg.robot)
     model = task.model
     model.vis.global_.offwidth, model.vis.global_.offheight = max(width, model.vis.global_.offwidth), max(height, model.vis.global_.offheight)
     data = mujoco.MjData(model)

@@ -4,7 +4,7 @@ from skoop.bench import train as bench_train
 
 
 def test_run_reports_ratios_and_the_rollout_ceiling():
-    results = bench_train.run(bench_train.Sizes(num_envs=8, iterations=1), progress=lambda _: None)
+    results = bench_train.run(bench_train.Sizes(num_envs=8, iterations=1, tiny_networks=True), progress=lambda _: None)
     subjects = [r.subject for r in results]
     assert subjects == ["ppo-eqic", "skoop", "rollout step"]
     for r in results[:2]:

@@ -71,5 +71,5 @@ def test_stopping_checkpoints_the_running_jobs(tmp_path, stop):
     sweep.send_signal(stop)  # the trainers run in sessions of their own: the sweep forwards the stop
     _, err = sweep.communicate(timeout=300)
     assert sweep.returncode == 130
-    assert "1/1 running run(s) checkpointed" in err
+    assert "1/1 running run(s) checkpointed new progress" in err
     assert checkpointed_iterations(out / "ppo" / "seed0") >= 1

@@ -32,10 +32,11 @@ class Sizes:
     num_envs: int = 256
     iterations: int = 6  # timed rounds (one iteration of each variant), after one untimed
     algos: tuple[str, ...] = ("ppo", "ppo-eqic", "skoop")
+    tiny_networks: bool = False  # 32-wide networks: a smoke test, not a measurement
 
     @classmethod
     def quick(cls) -> Sizes:
-        return cls(num_envs=16, iterations=2)
+        return cls(num_envs=16, iterations=2, tiny_networks=True)
 
 
 def _runner(task: str, algo: str, num_envs: int, threads: int, overrides: list[str], run_dir: Path):
@@ -50,6 +51,8 @@ def _runner(task: str, algo: str, num_envs: int, threads: int, overrides: list[s
     runner.total_iterations = 10**6
     runner.warm_up()
     runner.learn(1)
+    # every learn() opens a new TensorBoard writer: one is enough, and it is not what is timed
+    runner.logger.init_logging_writer = lambda: None
     return runner, cfg
 
 
@@ -83,7 +86,8 @@ def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Cal
 
 
 def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
-    overrides = [f"seed={seed}"] + (["model.hidden_dims=32,32", "koopman.hidden_dims=32,32", "koopman.batch_size=64", "koopman.replay_capacity=2000"] if sizes.num_envs < 64 else [])
+    tiny = ["model.hidden_dims=32,32", "koopman.hidden_dims=32,32", "koopman.batch_size=64", "koopman.replay_capacity=2000"]
+    overrides = [f"seed={seed}"] + (tiny if sizes.tiny_networks else [])
     if "ppo" not in sizes.algos:
         raise ValueError("the train benchmark needs ppo, its baseline")
     per_it, ratios, rollout = _interleaved(sizes, threads, overrides, progress)
@@ -95,7 +99,7 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
         ratio = ratios[algo]
         results.append(
             Result(
-                case=f"{algo} vs ppo: seconds per iteration, {sizes.task}, {sizes.num_envs} envs x 24 steps",
+                case=f"{algo} vs ppo: seconds per iteration, {sizes.task}, {sizes.num_envs} envs x 24 steps{', 32-wide networks' if sizes.tiny_networks else ''}",
                 time_s=per_it[algo],
                 baselines_s={"ppo": per_it["ppo"]},
                 goal=f"<= {goals.get(algo, 1.1)}x ppo (paper: {'1.135' if algo == 'ppo-eqic' else '1.34'}x)",

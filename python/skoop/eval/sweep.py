@@ -29,6 +29,7 @@ class Job:
     run_dir: Path
     process: subprocess.Popen | None = None
     returncode: int | None = None
+    start_iterations: int = 0  # checkpointed when it was started
 
 
 def _check_existing(job: Job, task: str) -> None:
@@ -93,6 +94,7 @@ def sweep(
             while todo and len(running) < parallel:
                 job = todo.pop(0)
                 job.run_dir.parent.mkdir(parents=True, exist_ok=True)
+                job.start_iterations = checkpointed_iterations(job.run_dir)
                 cmd = command(task, job, iterations, num_envs, list(overrides))
                 job.run_dir.mkdir(parents=True, exist_ok=True)
                 log = open(job.run_dir / "train.log", "a")  # noqa: SIM115 (closed with the process)
@@ -120,11 +122,12 @@ def sweep(
         saved = 0
         for job in running:
             try:
-                saved += job.process.wait(timeout=STOP_TIMEOUT_S) == 130
+                job.process.wait(timeout=STOP_TIMEOUT_S)
             except subprocess.TimeoutExpired:
                 job.process.kill()
                 print(f"[sweep] {job.algo} seed {job.seed} did not stop within {STOP_TIMEOUT_S} s: killed", file=sys.stderr)
-        print(f"\n[sweep] interrupted: {saved}/{len(running)} running run(s) checkpointed; run the same command to resume", file=sys.stderr)
+            saved += checkpointed_iterations(job.run_dir) > job.start_iterations  # progress made it to disk
+        print(f"\n[sweep] interrupted: {saved}/{len(running)} running run(s) checkpointed new progress; run the same command to resume", file=sys.stderr)
         return 130
     failed = [j for j in finished if j.returncode != 0]
     print(f"[sweep] {len(finished) - len(failed)}/{total} run(s) finished" + (f", {len(failed)} failed" if failed else ""), flush=True)

@@ -111,13 +111,17 @@ def terminate_as_interrupt():
         return
 
     def interrupt(signum, frame):
+        # once: a second SIGTERM (a scheduler signals the whole process group,
+        # the sweep forwards its own) must not cut the checkpoint short
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, interrupt)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        # None: the old handler was not set from Python; the default is the best guess
+        signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 @terminate_as_interrupt()

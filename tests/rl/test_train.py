@@ -225,7 +225,7 @@ def test_minibatches_see_the_latent_of_the_updated_koopman_model(tmp_path):
     this iteration's Koopman update, as if recomputed in every minibatch."""
     runner = build(tiny(), tmp_path)
     runner.warm_up()
-    alg, k = runner.alg, runner.alg.koopman
+    alg = runner.alg
     seen = []
     real_forward = type(alg.critic).forward
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import sys
@@ -38,19 +39,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
     else:
         from skoop.bench import train as suite
     sizes = suite.Sizes.quick() if args.quick else suite.Sizes()
-    if args.num_envs:
-        import dataclasses
-
-        if "num_envs" not in {f.name for f in dataclasses.fields(sizes)}:
-            raise ValueError(f"--num-envs does not apply to the {args.suite} benchmark")
-        n = (args.num_envs,) if isinstance(sizes.num_envs, tuple) else args.num_envs
-        sizes = dataclasses.replace(sizes, num_envs=n)
-    if args.iterations:
-        import dataclasses
-
-        if "iterations" not in {f.name for f in dataclasses.fields(sizes)}:
-            raise ValueError(f"--iterations does not apply to the {args.suite} benchmark")
-        sizes = dataclasses.replace(sizes, iterations=args.iterations)
+    for name in ("num_envs", "iterations"):  # size options a suite may have
+        value = getattr(args, name)
+        if not value:
+            continue
+        if name not in {f.name for f in dataclasses.fields(sizes)}:
+            raise ValueError(f"--{name.replace('_', '-')} does not apply to the {args.suite} benchmark")
+        sizes = dataclasses.replace(sizes, **{name: (value,) if isinstance(getattr(sizes, name), tuple) else value})
     progress = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     results = suite.run(sizes, seed=args.seed, threads=args.threads, progress=progress)
     print(common.format_table(results))
@@ -87,9 +82,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.resume:
         run_dir = Path(args.resume)
         cfg = load_config(run_dir)
-        for flag, key in (("iterations", "iterations"), ("device", "device")):
+        for flag in ("iterations", "device"):
             if getattr(args, flag) is not None:
-                setattr(cfg, key, getattr(args, flag))
+                setattr(cfg, flag, getattr(args, flag))
         apply_overrides(cfg, args.overrides)
         return train(cfg, resume=run_dir)
     cfg = default_config(args.task, args.algo)

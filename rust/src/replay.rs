@@ -470,9 +470,6 @@ enum StepsInEpisode {
     AtLeast(u64),
 }
 
-impl SequenceReplay {
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -31,6 +31,11 @@ class Sizes:
         return cls(num_envs=(32,), steps=20)
 
 
+def bench_task(name: str, num_envs: int, seed: int, threads: int) -> LeggedTask:
+    """The benchmarked task at its default configuration."""
+    return make_task(name, dataclasses.replace(task_config(name), num_envs=num_envs, seed=seed, sim_threads=threads))
+
+
 def raw_physics_seconds(task: LeggedTask, actions: np.ndarray, threads: int) -> float:
     """Seconds per policy step of the task's scene stepped by mujoco.batch alone
     (decimation sub-steps, same threads) from the task's current state, with
@@ -51,8 +56,7 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
     results = []
     for n in sizes.num_envs:
         progress(f"[bench env] {sizes.task} at {n} envs ...")
-        cfg = dataclasses.replace(task_config(sizes.task), num_envs=n, seed=seed, sim_threads=threads)
-        task = make_task(sizes.task, cfg)
+        task = bench_task(sizes.task, n, seed, threads)
         rng = np.random.default_rng(seed)
         actions = rng.uniform(-0.3, 0.3, (sizes.steps, n, task.nj))
         task.step(actions[0])

@@ -16,7 +16,7 @@ from torch import nn
 
 from skoop.bench.common import Result, paired_median_times, stand_dance_reps
 from skoop.nn import EquivariantMLP, InvariantMLP
-from skoop.nn.equivariant import ACTIVATIONS
+from skoop.nn.equivariant import plain_mlp
 
 
 @dataclass(frozen=True)
@@ -29,13 +29,6 @@ class Sizes:
     @classmethod
     def quick(cls) -> Sizes:
         return cls(batch=512, hidden=(64, 32), repeats=3)
-
-
-def plain_mlp(inputs: int, outputs: int, hidden: tuple[int, ...], activation: str = "elu") -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for a, b in zip((inputs,) + hidden, hidden):
-        layers += [nn.Linear(a, b), ACTIVATIONS[activation]()]
-    return nn.Sequential(*layers, nn.Linear(hidden[-1], outputs))
 
 
 def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:

@@ -8,7 +8,6 @@ The paper's ratios on an A100 with Isaac Gym: ppo-eqic 1.135x ppo, skoop 1.34x.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import io
 import tempfile
 import time
@@ -20,8 +19,7 @@ import numpy as np
 import torch
 
 from skoop.bench.common import Result
-from skoop.bench.env import raw_physics_seconds
-from skoop.envs import make_task, task_config
+from skoop.bench.env import bench_task, raw_physics_seconds
 from skoop.rl.config import apply_overrides, default_config
 from skoop.rl.train import build
 
@@ -109,7 +107,7 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
             )
         )
     # the ceiling: the same scene stepped by MuJoCo alone
-    task = make_task(sizes.task, dataclasses.replace(task_config(sizes.task), num_envs=sizes.num_envs, seed=seed, sim_threads=threads))
+    task = bench_task(sizes.task, sizes.num_envs, seed, threads)
     actions = np.random.default_rng(seed).uniform(-0.3, 0.3, (50, sizes.num_envs, task.nj))
     raw = sizes.num_envs / raw_physics_seconds(task, actions, threads)
     results.append(

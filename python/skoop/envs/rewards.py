@@ -63,11 +63,15 @@ def stand_scale(t: LeggedTask, lean: float) -> np.ndarray:
     return is_stand * (np.clip(h, 0.25, 0.35) - 0.25) / 0.1
 
 
-def tracking_lin_vel(t: LeggedTask, lean: float) -> np.ndarray:
+def yaw_frame_velocity(t: LeggedTask) -> np.ndarray:
+    """(N, 2) horizontal base velocity in the frame turned by the heading: what v_x, v_y commands mean."""
     c, s = np.cos(t.heading), np.sin(t.heading)
     v = t.base_lin_vel_world
-    v_yaw = np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=1)
-    err = t.commands.values[:, :2] - v_yaw
+    return np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=1)
+
+
+def tracking_lin_vel(t: LeggedTask, lean: float) -> np.ndarray:
+    err = t.commands.values[:, :2] - yaw_frame_velocity(t)
     return np.exp(-np.sum(err**2, axis=1) / 0.05) * stand_scale(t, lean)
 
 

@@ -77,8 +77,7 @@ def analyze(
     ctrl = controllability(model, rtol)
     n = model.latent_dim
     result: dict = {
-        "run": str(run.run_dir), "task": run.cfg.task, "algo": run.cfg.algo, "seed": run.cfg.seed,
-        "checkpoint": run.checkpoint, "iteration": run.iteration + 1, "latent_dim": n, "horizon": horizon,
+        **run.identity(), "latent_dim": n, "horizon": horizon,
         "spectral_radius": spec.spectral_radius,
         "controllability": {"rank": ctrl["rank"], "rank_fraction": ctrl["rank_fraction"], "cond": ctrl["cond"], "tol": ctrl["tol"]},
         "eigenvalues": {"real": spec.eigenvalues.real, "imag": spec.eigenvalues.imag},

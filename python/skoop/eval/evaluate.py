@@ -137,14 +137,13 @@ def evaluate(
     if not 0 <= gait_window[0] < gait_window[1]:
         raise ValueError(f"the gait window must be steps [start, end) with 0 <= start < end, got {gait_window}")
     run = run or load_run(run_dir)
-    lag = metrics.half_period_steps(LeggedTask.gait_frequency, run.timestep * run.cfg.env.control.decimation)
+    lag = metrics.half_period_steps(LeggedTask.gait_frequency, run.policy_dt)
     if run.cfg.task == "stand-dance" and gait_window[1] - gait_window[0] <= lag:
         raise ValueError(f"the gait window {gait_window} must be longer than the half-period lag of {lag} steps")
     num_envs = max(1, min(num_envs, episodes))
     per_env = math.ceil(episodes / num_envs)
     result: dict = {
-        "run": str(run.run_dir), "task": run.cfg.task, "algo": run.cfg.algo, "seed": run.cfg.seed,
-        "checkpoint": run.checkpoint, "iteration": run.iteration + 1, "ood": ood,
+        **run.identity(), "ood": ood,
         "episodes_per_side": per_env * num_envs, "eval_seed": seed, "sides": {},
     }
     out_dir = run.run_dir / "eval"

@@ -91,7 +91,7 @@ def play(run_dir: Path, side: str = "right", video: Path | None = None, seconds:
     clips = [_render(run, s, seconds, width, height, seed) for s in sides]
     frames = [np.concatenate(f, axis=1) for f in zip(*clips)]
     print(f"[play] {run.label}, {' and '.join(sides)}: {len(frames)} frames rendered with MUJOCO_GL={backend}", flush=True)
-    return write_video(frames, video, 1.0 / (run.timestep * run.cfg.env.control.decimation))
+    return write_video(frames, video, 1.0 / run.policy_dt)
 
 
 def _render(run, side: str, seconds: float, width: int, height: int, seed: int) -> list:

@@ -28,7 +28,7 @@ def _save(fig, path: Path) -> Path:
 def joint_angles(traces: np.ndarray, names: list[str], dt: float, window: tuple[int, int], path: Path, title: str) -> Path:
     """Rear-leg joint angles over time, left against right, one panel per joint kind."""
     plt = _pyplot()
-    kinds = sorted({n.split("_", 1)[1] for n in names}, key=[n.split("_", 1)[1] for n in names].index)
+    kinds = list(dict.fromkeys(n.split("_", 1)[1] for n in names))  # in order of appearance
     fig, axes = plt.subplots(len(kinds), 1, figsize=(8, 2.6 * len(kinds)), sharex=True, squeeze=False)
     t = np.arange(traces.shape[0]) * dt
     label = {"thigh": "hip pitch (thigh)", "calf": "knee (calf)"}

@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from skoop.eval import plots
+from skoop.eval.evaluate import GAIT_WINDOW
 from skoop.eval.metrics import format_mean_std
 from skoop.rl.config import VARIANTS
 from skoop.rl.train import checkpointed_iterations
@@ -179,12 +180,11 @@ def report(paths: list[Path], out: Path) -> Path:
                 rows = [[a] + [_sides(algos[a], "gait", k) for k in ("phase_mae", "delta_theta", "delta_theta_diff", "envs")] for a in order]
                 md += ["### Gait (rear hip pitch and knee, steady-state window), right turn / left turn", ""] + _table(header, rows) + [""]
                 for a in order:
-                    trace = next((r.path / "eval" / "gait_right.npz" for r in algos[a] if (r.path / "eval" / "gait_right.npz").is_file()), None)
-                    if trace is not None:
-                        d = np.load(trace)
+                    r0 = next((r for r in algos[a] if (r.path / "eval" / "gait_right.npz").is_file()), None)
+                    if r0 is not None:
+                        d = np.load(r0.path / "eval" / "gait_right.npz")
                         env = int(d["complete"][0]) if len(d["complete"]) else 0
-                        r0 = next(r for r in algos[a] if r.path / "eval" / "gait_right.npz" == trace)
-                        window = tuple(_get(r0.results, "eval", "sides", "right", "gait", "window_steps") or (100, 500))
+                        window = tuple(_get(r0.results, "eval", "sides", "right", "gait", "window_steps") or GAIT_WINDOW)
                         png = plots.joint_angles(d["traces"][env], [str(j) for j in d["joints"]], float(d["dt"]), window, out / f"{task}_{a}_joint_angles.png", f"{task} / {a} (seed {r0.seed}): rear legs, env {env}")
                         md += [f"![{a} joint angles]({png.name})", ""]
         # Koopman analysis

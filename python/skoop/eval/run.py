@@ -26,7 +26,6 @@ from skoop.envs import LeggedConfig, LeggedTask, make_task
 from skoop.koopman import KoopmanModel, KoopmanTrainer, RunningNormalizer
 from skoop.rl.config import TrainConfig, apply_overrides
 from skoop.rl.export import load_actor
-from skoop.rl.runner import rsl_rl_config
 
 
 @dataclass
@@ -44,6 +43,18 @@ class LoadedRun:
     def label(self) -> str:
         return f"{self.cfg.task}/{self.cfg.algo}/seed {self.cfg.seed} ({self.checkpoint})"
 
+    @property
+    def policy_dt(self) -> float:
+        """The control period of training (s)."""
+        return self.timestep * self.cfg.env.control.decimation
+
+    def identity(self) -> dict:
+        """Which run and checkpoint a result is about: the head of every result file."""
+        return {
+            "run": str(self.run_dir), "task": self.cfg.task, "algo": self.cfg.algo, "seed": self.cfg.seed,
+            "checkpoint": self.checkpoint, "iteration": self.iteration + 1,
+        }
+
     def policy(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """The mean action for a batch of observation groups."""
         n = obs["policy"].shape[0]
@@ -59,7 +70,7 @@ def load_run(run_dir: Path | str, checkpoint: Path | None = None) -> LoadedRun:
     cfg: TrainConfig = info["cfg"]
     torch.set_num_threads(max(1, cfg.torch_threads))
     model = normalizer = None
-    spec = rsl_rl_config(cfg, task)["algorithm"].get("koopman")
+    spec = info["rsl_rl_config"]["algorithm"].get("koopman")
     if spec is not None:
         saved = info["state"]["alg"].get("koopman")
         if saved is None:

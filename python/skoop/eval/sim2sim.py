@@ -48,10 +48,8 @@ def simulation_overrides(run: LoadedRun, simulation: str) -> list[str]:
     if simulation != "different":
         raise ValueError(f"unknown simulation {simulation!r}: training or different")
     c = run.cfg.env.control
-    base_dt = run.timestep
-    policy_dt = base_dt * c.decimation
-    decimation = int(round(policy_dt / DIFFERENT_TIMESTEP))
-    lag = lambda substeps: max(1, int(round(substeps * base_dt / DIFFERENT_TIMESTEP)))  # noqa: E731
+    decimation = int(round(run.policy_dt / DIFFERENT_TIMESTEP))
+    lag = lambda substeps: max(1, int(round(substeps * run.timestep / DIFFERENT_TIMESTEP)))  # noqa: E731
     return [
         f"env.physics.timestep={DIFFERENT_TIMESTEP}",
         f"env.control.decimation={decimation}",
@@ -87,8 +85,7 @@ def sim2sim(
         "env.commands.resample_s=10.0",
     ]
     result: dict = {
-        "run": str(run.run_dir), "task": run.cfg.task, "algo": run.cfg.algo, "seed": run.cfg.seed,
-        "checkpoint": run.checkpoint, "iteration": run.iteration + 1, "episode_s": seconds, "envs": num_envs,
+        **run.identity(), "episode_s": seconds, "envs": num_envs,
         "commands": {"v_x": vx, "v_y": vy, "heading_step_rad": turn, "every_s": 10.0}, "grid": {},
     }
     for simulation in simulations:

@@ -44,9 +44,9 @@ def _check_existing(job: Job, task: str) -> None:
 
 
 def command(task: str, job: Job, iterations: int, num_envs: int | None, overrides: list[str]) -> list[str]:
-    """The `skoop train` call of a job: a resume where a checkpoint exists."""
+    """The `skoop train` call of a job: a resume where it had a checkpoint when started."""
     base = [sys.executable, "-m", "skoop.cli", "train", "--iterations", str(iterations)]
-    if checkpointed_iterations(job.run_dir) > 0:
+    if job.start_iterations > 0:
         return base + ["--resume", str(job.run_dir)]
     # a start that never checkpointed starts again in the same directory
     cmd = base + ["--task", task, "--algo", job.algo, "--seed", str(job.seed), "--run-dir", str(job.run_dir)]

@@ -19,7 +19,7 @@ from torch import nn
 
 from skoop.koopman.config import KoopmanConfig
 from skoop.nn import EquivariantLinear, EquivariantMLP
-from skoop.nn.equivariant import ACTIVATIONS
+from skoop.nn.equivariant import plain_mlp
 from skoop.symmetry import Rep, SymmetryError
 
 
@@ -81,13 +81,6 @@ def _weight(layer: nn.Module) -> torch.Tensor:
     return layer.build()[0] if isinstance(layer, EquivariantLinear) else layer.weight
 
 
-def _mlp(inputs: int, outputs: int, hidden: tuple[int, ...], activation: str) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for a, b in zip((inputs,) + tuple(hidden), hidden):
-        layers += [nn.Linear(a, b), ACTIVATIONS[activation]()]
-    return nn.Sequential(*layers, nn.Linear(hidden[-1] if hidden else inputs, outputs))
-
-
 def latent_dim(cfg: KoopmanConfig, state_dim: int) -> int:
     return cfg.latent_multiplier * state_dim
 
@@ -103,8 +96,8 @@ def build_cdae(cfg: KoopmanConfig, state_dim: int, action_dim: int) -> KoopmanMo
         transition.weight.copy_(torch.eye(n))
         control.weight.zero_()
     return KoopmanModel(
-        encoder=_mlp(state_dim, learned, cfg.hidden_dims, cfg.activation),
-        decoder=_mlp(n, state_dim, cfg.hidden_dims, cfg.activation),
+        encoder=plain_mlp(state_dim, learned, cfg.hidden_dims, cfg.activation),
+        decoder=plain_mlp(n, state_dim, cfg.hidden_dims, cfg.activation),
         transition=transition,
         control=control,
         latent_dim=n,

@@ -30,6 +30,10 @@ class RunningNormalizer(nn.Module):
         self.register_buffer("count", torch.zeros((), dtype=torch.float64))
         self.register_buffer("mean", torch.zeros(dim, dtype=torch.float64))
         self.register_buffer("m2", torch.zeros(dim, dtype=torch.float64))  # sum of squared deviations
+        # the group's matrices, made once (statistics() runs on every critic call); not saved
+        if symmetry is not None:
+            mats = np.stack([symmetry.matrix(e) for e in symmetry.group.elements])
+            self.register_buffer("group_matrices", torch.as_tensor(mats, dtype=torch.float64), persistent=False)
 
     @torch.no_grad()
     def update(self, x: np.ndarray | torch.Tensor) -> None:
@@ -55,10 +59,9 @@ class RunningNormalizer(nn.Module):
             return torch.zeros_like(self.mean), torch.ones_like(self.mean)
         mean, var = self.mean, self.m2 / (self.count - 1)
         if self.symmetry is not None:
-            g = self.symmetry.group
-            mats = [torch.as_tensor(self.symmetry.matrix(e), dtype=mean.dtype, device=mean.device) for e in g.elements]
-            mean = sum(m @ mean for m in mats) / g.order
-            var = sum(m.abs() @ var for m in mats) / g.order  # |rho| permutes variances
+            mats, order = self.group_matrices, self.symmetry.group.order
+            mean = sum(m @ mean for m in mats) / order
+            var = sum(m.abs() @ var for m in mats) / order  # |rho| permutes variances
         return mean, torch.sqrt(var + self.eps)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

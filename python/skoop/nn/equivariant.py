@@ -41,6 +41,15 @@ ACTIVATIONS: dict[str, type[nn.Module]] = {
 }
 
 
+def plain_mlp(inputs: int, outputs: int, hidden: tuple[int, ...] | list[int], activation: str = "elu") -> nn.Sequential:
+    """The ordinary MLP of the same widths (Linear, activation, ..., Linear)."""
+    hidden = tuple(hidden)
+    layers: list[nn.Module] = []
+    for a, b in zip((inputs,) + hidden, hidden):
+        layers += [nn.Linear(a, b), ACTIVATIONS[activation]()]
+    return nn.Sequential(*layers, nn.Linear(hidden[-1] if hidden else inputs, outputs))
+
+
 class _RepAction(nn.Module):
     """rho(g) for every element g, applied from the left (rho X) or the right
     (X rho) of a matrix: by gather and sign for signed permutations, else by

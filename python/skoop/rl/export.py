@@ -19,7 +19,7 @@ from rsl_rl.utils import resolve_class
 
 from skoop.envs import make_task
 from skoop.nn import export_plain
-from skoop.rl.runner import rsl_rl_config
+from skoop.rl.runner import read_checkpoint, rsl_rl_config
 from skoop.rl.train import latest_checkpoint, load_config
 
 
@@ -37,16 +37,10 @@ def load_actor(run_dir: Path, checkpoint: Path | None = None) -> tuple[MLPModel,
     with contextlib.redirect_stdout(io.StringIO()):
         actor = actor_class(obs, rc["obs_groups"], "actor", task.nj, **actor_cfg)
     path = checkpoint or latest_checkpoint(run_dir)
-    if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        state = torch.load(path, weights_only=False, map_location="cpu")
-        actor_state = state["alg"]["actor_state_dict"]
-    except Exception as e:  # truncated or foreign files raise many kinds of errors
-        raise ValueError(f"checkpoint {path} is corrupt or not a skoop checkpoint ({type(e).__name__}: {e})") from None
-    actor.load_state_dict(actor_state)
+    state = read_checkpoint(path, "cpu")
+    actor.load_state_dict(state["alg"]["actor_state_dict"])
     actor.eval()
-    return actor, task, {"cfg": cfg, "checkpoint": path.name, "iteration": state["iter"], "state": state}
+    return actor, task, {"cfg": cfg, "checkpoint": path.name, "iteration": state["iter"], "state": state, "rsl_rl_config": rc}
 
 
 def export(run_dir: Path, out_dir: Path | None = None) -> tuple[Path, Path]:

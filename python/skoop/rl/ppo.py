@@ -139,7 +139,7 @@ class SkoopPPO(PPO):
         loss_dict.update({k.replace("koopman/", "koopman_"): v for k, v in koopman_losses.items() if k != "koopman/beta"})
         if self.koopman is not None:
             a, _ = self.koopman.model.matrices()
-            stats_dict["Koopman/spectral_radius"] = float(abs(_native.eigvals(a)).max())
+            stats_dict["Koopman/spectral_radius"] = _native.spectral_radius(a)
             stats_dict["Koopman/replay_windows"] = float(len(self.koopman.replay))
             if koopman_losses:
                 stats_dict["Koopman/beta"] = koopman_losses["koopman/beta"]

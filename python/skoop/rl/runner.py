@@ -96,6 +96,19 @@ def atomic_save(obj: Any, path: Path) -> None:
         raise
 
 
+def read_checkpoint(path: Path, map_location: str | torch.device) -> dict:
+    """A skoop checkpoint's contents, or a clear error for a missing, corrupt or foreign file."""
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        state = torch.load(path, weights_only=False, map_location=map_location)
+    except Exception as e:  # truncated or foreign files raise many kinds of errors
+        raise ValueError(f"checkpoint {path} is corrupt or not a skoop checkpoint ({type(e).__name__}: {e})") from None
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"checkpoint {path} is not a skoop checkpoint of format {CHECKPOINT_FORMAT}")
+    return state
+
+
 class SkoopRunner(OnPolicyRunner):
     alg: SkoopPPO
 
@@ -182,15 +195,7 @@ class SkoopRunner(OnPolicyRunner):
         atomic_save({"file": path.name, "iter": self.current_learning_iteration}, path.parent / "latest.pt")
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None) -> dict:
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"no checkpoint at {path}")
-        try:
-            state = torch.load(path, weights_only=False, map_location=map_location or self.device)
-        except Exception as e:  # truncated or foreign files raise many kinds of errors
-            raise ValueError(f"checkpoint {path} is corrupt or not a skoop checkpoint ({type(e).__name__}: {e})") from None
-        if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(f"checkpoint {path} is not a skoop checkpoint of format {CHECKPOINT_FORMAT}")
+        state = read_checkpoint(Path(path), map_location or self.device)
         self.alg.load(state["alg"], load_cfg, strict)
         self.current_learning_iteration = state["iter"]
         self.task.load_training_state(state["task"])

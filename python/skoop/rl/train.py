@@ -78,27 +78,30 @@ def load_config(run_dir: Path) -> TrainConfig:
     return from_dict(yaml.safe_load(path.read_text()))
 
 
-def latest_checkpoint(run_dir: Path) -> Path:
+def _read_latest(run_dir: Path, key: str, convert=lambda v: v):
+    """`convert` of latest.pt's `key` ("file" or "iter"); None if latest.pt is
+    missing, a ValueError naming it if it cannot be read."""
     pointer = run_dir / "latest.pt"
     if not pointer.is_file():
-        raise FileNotFoundError(f"no checkpoint in {run_dir} (latest.pt is missing)")
+        return None
     try:
-        name = torch.load(pointer, weights_only=False)["file"]
+        return convert(torch.load(pointer, weights_only=False)[key])
     except Exception as e:
         raise ValueError(f"{pointer} is corrupt ({type(e).__name__}: {e})") from None
+
+
+def latest_checkpoint(run_dir: Path) -> Path:
+    name = _read_latest(run_dir, "file")
+    if name is None:
+        raise FileNotFoundError(f"no checkpoint in {run_dir} (latest.pt is missing)")
     return run_dir / name
 
 
 def checkpointed_iterations(run_dir: Path) -> int:
     """Iterations a run has completed and checkpointed (0 without latest.pt);
     a ValueError if latest.pt cannot be read."""
-    pointer = run_dir / "latest.pt"
-    if not pointer.is_file():
-        return 0
-    try:
-        return int(torch.load(pointer, weights_only=False)["iter"]) + 1
-    except Exception as e:
-        raise ValueError(f"{pointer} is corrupt ({type(e).__name__}: {e})") from None
+    done = _read_latest(run_dir, "iter", lambda it: int(it) + 1)
+    return 0 if done is None else done
 
 
 @contextlib.contextmanager

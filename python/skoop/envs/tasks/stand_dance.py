@@ -101,9 +101,7 @@ class StandDance(LeggedTask):
     def step_metrics(self) -> dict[str, np.ndarray]:
         """Adds the command-tracking errors: squared v_xy error in the yaw frame
         and squared yaw-rate error against the commanded w_z (sim-to-sim metrics)."""
-        c, s = np.cos(self.heading), np.sin(self.heading)
-        v = self.base_lin_vel_world
-        v_yaw = np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=1)
+        v_yaw = R.yaw_frame_velocity(self)
         w_z = rot.rotate(self.base_quat, self.base_ang_vel)[:, 2]  # yaw rate about world z
         return super().step_metrics() | {
             "v_xy_sq_error": np.sum((self.commands.values[:, :2] - v_yaw) ** 2, axis=1),

@@ -6,7 +6,8 @@ from skoop.bench import train as bench_train
 def test_run_reports_ratios_and_the_rollout_ceiling():
     results = bench_train.run(bench_train.Sizes(num_envs=8, iterations=1, tiny_networks=True), progress=lambda _: None)
     subjects = [r.subject for r in results]
-    assert subjects == ["ppo-eqic", "skoop", "rollout step"]
-    for r in results[:2]:
+    assert subjects == ["ppo-eqic", "skoop", "skoop serial", "rollout step"]
+    for r in results[:3]:
         assert r.metrics["ratio_to_ppo"] > 0 and r.baselines_s["ppo"] > 0
-    assert 0 < results[2].metrics["fraction"]
+    assert results[2].met is None, "the serial variant is reported, it has no goal of its own"
+    assert 0 < results[3].metrics["fraction"]

@@ -1,10 +1,12 @@
 """Training end to end: every variant on every task, the critic's latent,
 checkpoints that survive interruption, clear errors, the divergence guard."""
 
+import copy
 import os
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -220,20 +222,29 @@ def test_a_short_skoop_run_learns(tmp_path):
     assert late > 1.5 * early, (early, late, returns.round(4).tolist())
 
 
-def test_minibatches_see_the_latent_of_the_updated_koopman_model(tmp_path):
-    """PPO's minibatches get the latent of the Koopman model as it is after
-    this iteration's Koopman update, as if recomputed in every minibatch."""
-    runner = build(tiny(), tmp_path)
+@pytest.mark.parametrize("background", [True, False], ids=["background", "serial"])
+def test_minibatches_see_the_latent_of_the_koopman_model_the_rollout_used(tmp_path, background):
+    """PPO's minibatches get the latent of the Koopman model as it stands when
+    PPO's update begins, as if recomputed in every minibatch, also while the
+    Koopman trainer updates that model on its own thread."""
+    runner = build(tiny("stand-dance", "skoop", f"koopman.background_update={str(background).lower()}"), tmp_path)
     runner.warm_up()
     alg = runner.alg
-    seen = []
-    real_forward = type(alg.critic).forward
+    seen, frozen = [], {}
+    real_forward, real_update = type(alg.critic).forward, alg.update
+
+    def update():
+        frozen["model"], frozen["normalizer"] = copy.deepcopy(alg.koopman.model), copy.deepcopy(alg.koopman.normalizer)
+        return real_update()
 
     def spy(self, obs, *args, **kw):
         if self.stored_latent_is_current:  # inside PPO's epochs
-            seen.append((obs["koopman_latent"].clone(), self.latent(obs)))
+            with torch.no_grad():
+                want = frozen["model"].predict_latent(frozen["normalizer"](obs["koopman"]), obs["koopman_action"])
+            seen.append((obs["koopman_latent"].clone(), want))
         return real_forward(self, obs, *args, **kw)
 
+    alg.update = update
     type(alg.critic).forward = spy
     try:
         runner.learn(1)
@@ -243,3 +254,53 @@ def test_minibatches_see_the_latent_of_the_updated_koopman_model(tmp_path):
     for stored, recomputed in seen:
         torch.testing.assert_close(stored, recomputed)
     assert not alg.critic.stored_latent_is_current
+    after = dict(alg.koopman.model.named_parameters())
+    assert any(not torch.equal(p, after[n]) for n, p in frozen["model"].named_parameters()), "the Koopman model was updated"
+
+
+def test_the_background_koopman_update_trains_exactly_as_the_serial_one(tmp_path):
+    states = []
+    for background in ("true", "false"):
+        torch.manual_seed(0)
+        runner = build(tiny("stand-dance", "skoop", f"koopman.background_update={background}"), tmp_path / background)
+        runner.warm_up()
+        runner.learn(3)
+        assert (getattr(runner.alg, "_worker", None) is not None) == (background == "true"), "where the update ran"
+        states.append(runner.alg.save())
+    assert_same(states[0], states[1])
+
+
+def test_an_interrupted_update_waits_for_the_koopman_thread(tmp_path, monkeypatch):
+    """Ctrl-C during PPO's update: the Koopman minibatches on the other thread
+    finish before the interrupt propagates (to the checkpoint at exit); an
+    error there propagates as itself."""
+    from rsl_rl.algorithms import PPO
+
+    runner = build(tiny(), tmp_path)
+    runner.warm_up()
+    runner.learn(1)  # the rollout storage now holds a batch to update on
+    alg, real = runner.alg, runner.alg.koopman.update
+    finished = []
+
+    def slow_update(iteration):
+        time.sleep(0.5)
+        out = real(iteration)
+        finished.append(iteration)
+        return out
+
+    def interrupted(self):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(alg.koopman, "update", slow_update)
+    monkeypatch.setattr(PPO, "update", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        alg.update()
+    assert finished == [alg.iteration]
+
+    def diverging(iteration):
+        raise FloatingPointError("Koopman loss became nan at update 7")
+
+    monkeypatch.setattr(alg.koopman, "update", diverging)
+    monkeypatch.setattr(PPO, "update", lambda self: ({"value": 0.0}, {}))
+    with pytest.raises(FloatingPointError, match="Koopman loss became nan"):
+        alg.update()

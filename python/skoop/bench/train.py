@@ -29,7 +29,15 @@ class Sizes:
     task: str = "stand-dance"
     num_envs: int = 256
     iterations: int = 6  # timed rounds (one iteration of each variant), after one untimed
-    algos: tuple[str, ...] = ("ppo", "ppo-eqic", "skoop")
+    # (label, variant, config overrides); ppo is the baseline. "skoop serial"
+    # runs the Koopman minibatches after PPO's update instead of beside it,
+    # which shows what the second thread buys
+    variants: tuple[tuple[str, str, tuple[str, ...]], ...] = (
+        ("ppo", "ppo", ()),
+        ("ppo-eqic", "ppo-eqic", ()),
+        ("skoop", "skoop", ()),
+        ("skoop serial", "skoop", ("koopman.background_update=false",)),
+    )
     tiny_networks: bool = False  # 32-wide networks: a smoke test, not a measurement
 
     @classmethod
@@ -59,12 +67,12 @@ def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Cal
     rollout env-steps/s per variant. The
     variants take turns, one iteration each, in a rotating order, so that a
     change of load on a shared machine hits them alike."""
-    algos = list(sizes.algos)
+    algos = [label for label, _, _ in sizes.variants]
     with tempfile.TemporaryDirectory() as d, contextlib.redirect_stdout(io.StringIO()):
         runners = {}
-        for algo in algos:
-            progress(f"[bench train] building {algo} on {sizes.task}, {sizes.num_envs} envs ...")
-            runners[algo] = _runner(sizes.task, algo, sizes.num_envs, threads, overrides, Path(d) / algo)
+        for i, (label, algo, extra) in enumerate(sizes.variants):
+            progress(f"[bench train] building {label} on {sizes.task}, {sizes.num_envs} envs ...")
+            runners[label] = _runner(sizes.task, algo, sizes.num_envs, threads, [*overrides, *extra], Path(d) / f"variant{i}")
         times: dict[str, list[float]] = {a: [] for a in algos}
         for i in range(sizes.iterations):
             order = algos[i % len(algos):] + algos[: i % len(algos)]
@@ -86,24 +94,25 @@ def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Cal
 def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
     tiny = ["model.hidden_dims=32,32", "koopman.hidden_dims=32,32", "koopman.batch_size=64", "koopman.replay_capacity=2000"]
     overrides = [f"seed={seed}"] + (tiny if sizes.tiny_networks else [])
-    if "ppo" not in sizes.algos:
+    labels = [label for label, _, _ in sizes.variants]
+    if "ppo" not in labels:
         raise ValueError("the train benchmark needs ppo, its baseline")
     per_it, ratios, rollout = _interleaved(sizes, threads, overrides, progress)
     results = []
-    goals = {"ppo-eqic": 1.05, "skoop": 1.10}
-    for algo in sizes.algos:
-        if algo == "ppo":
+    for label, algo, _ in sizes.variants:
+        if label == "ppo":
             continue
-        ratio = ratios[algo]
+        goal, paper = (1.05, "1.135") if algo == "ppo-eqic" else (1.10, "1.34")
+        ratio = ratios[label]
         results.append(
             Result(
-                case=f"{algo} vs ppo: seconds per iteration, {sizes.task}, {sizes.num_envs} envs x 24 steps{', 32-wide networks' if sizes.tiny_networks else ''}",
-                time_s=per_it[algo],
+                case=f"{label} vs ppo: seconds per iteration, {sizes.task}, {sizes.num_envs} envs x 24 steps{', 32-wide networks' if sizes.tiny_networks else ''}",
+                time_s=per_it[label],
                 baselines_s={"ppo": per_it["ppo"]},
-                goal=f"<= {goals.get(algo, 1.1)}x ppo (paper: {'1.135' if algo == 'ppo-eqic' else '1.34'}x)",
+                goal=f"<= {goal}x ppo (paper: {paper}x)" if label == algo else "report",
                 metrics={"ratio_to_ppo": ratio},
-                met=ratio <= goals.get(algo, 1.1),
-                subject=algo,
+                met=ratio <= goal if label == algo else None,
+                subject=label,
             )
         )
     # the ceiling: the same scene stepped by MuJoCo alone

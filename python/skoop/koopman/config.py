@@ -49,6 +49,9 @@ class KoopmanConfig:
     beta_end: float = 1.0
     beta_anneal_iterations: int = 20_000
     save_replay: bool = True  # put the replay buffer into checkpoints
+    # run the K minibatches on a second thread while PPO updates (the two
+    # touch disjoint state; the result is the same as running them in turn)
+    background_update: bool = True
     seed: int = 0
 
     def __post_init__(self) -> None:

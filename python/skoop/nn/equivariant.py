@@ -62,8 +62,17 @@ class _RepAction(nn.Module):
         self.signed = rep.is_signed_permutation
         # rho(identity) = I: skipping it halves the gathers of a C2 weight build
         self.identities = {g for g in rep.group.elements if np.array_equal(rep.matrix(g), np.eye(rep.dim))}
+        # regular copies move whole element blocks: a gather over the short
+        # block axis, several times faster than one over every coordinate
+        # (forward and backward), which matters as the weights are built per step
+        self.blocks = rep.regular_copies
         for g in rep.group.elements:
-            if self.signed:
+            if self.blocks is not None:
+                nat = rep.native(g)
+                block_of = np.asarray(nat.perm).reshape(rep.group.order, self.blocks)[:, 0] // self.blocks
+                self.register_buffer(f"block_perm_{g}", torch.as_tensor(block_of), persistent=False)
+                self.register_buffer(f"block_inv_{g}", torch.as_tensor(np.argsort(block_of)), persistent=False)
+            elif self.signed:
                 nat = rep.native(g)
                 perm = torch.as_tensor(nat.perm)
                 signs = torch.as_tensor(nat.signs, dtype=torch.float64)
@@ -79,16 +88,22 @@ class _RepAction(nn.Module):
         """rho(g) @ x for x of shape (d, k)."""
         if g in self.identities:
             return x
+        if self.blocks is not None:
+            blocks = x.reshape(self.order, self.blocks, x.shape[1])
+            return blocks.index_select(0, getattr(self, f"block_perm_{g}")).reshape(x.shape)
         if self.signed:
-            return x[getattr(self, f"perm_{g}")] * getattr(self, f"signs_{g}").to(x.dtype)[:, None]
+            return x.index_select(0, getattr(self, f"perm_{g}")) * getattr(self, f"signs_{g}").to(x.dtype)[:, None]
         return getattr(self, f"matrix_{g}").to(x.dtype) @ x
 
     def right(self, g: int, x: torch.Tensor) -> torch.Tensor:
         """x @ rho(g) for x of shape (k, d): column j takes column p^-1(j) of x."""
         if g in self.identities:
             return x
+        if self.blocks is not None:
+            blocks = x.reshape(x.shape[0], self.order, self.blocks)
+            return blocks.index_select(1, getattr(self, f"block_inv_{g}")).reshape(x.shape)
         if self.signed:
-            return x[:, getattr(self, f"inv_{g}")] * getattr(self, f"inv_signs_{g}").to(x.dtype)
+            return x.index_select(1, getattr(self, f"inv_{g}")) * getattr(self, f"inv_signs_{g}").to(x.dtype)
         return x @ getattr(self, f"matrix_{g}").to(x.dtype)
 
 

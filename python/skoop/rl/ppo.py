@@ -4,15 +4,24 @@ PPO owns RND), and the critic model that reads the Koopman latent.
 Data flow per env step: the sampled action u_k is written into the
 observation TensorDict ("koopman_action"), so it is stored with the
 observations; the critic computes its latent from x_k ("koopman") and u_k
-with the current autoencoder at rollout time, and again for every stored
-transition after each Koopman update, before PPO's minibatches (the model does
-not change during them, so this equals recomputing it in every minibatch). (x_k, u_k, episode start) go into the
-Koopman replay; each iteration runs K Koopman minibatches before PPO's update.
+with the current autoencoder at rollout time. (x_k, u_k, episode start) go
+into the Koopman replay.
+
+Per iteration, after the rollout: the latent of every stored transition is
+recomputed once with the autoencoder as it stands (the one the rollout used,
+with the normaliser's latest statistics). PPO's minibatches read it; the
+autoencoder does not change for them, so this equals recomputing it in every
+minibatch, and the critic's inputs agree with those that gave the stored
+values. Then the Koopman trainer takes its K minibatches, from its own replay
+with its own optimiser. Neither step reads what the other writes, so by
+default the Koopman minibatches run on a second thread while PPO updates;
+``koopman.background_update=false`` runs them after it, with the same result.
 """
 
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor, wait
 from typing import Any
 
 import torch
@@ -120,22 +129,11 @@ class SkoopPPO(PPO):
     # --- learning
 
     def update(self) -> tuple[dict[str, float], dict[str, float]]:
-        koopman_losses: dict[str, float] = {}
-        if self.koopman is not None and self.koopman.ready:
-            koopman_losses = self.koopman.update(self.iteration)
         if self.koopman is None:
             loss_dict, stats_dict = super().update()
+            koopman_losses: dict[str, float] = {}
         else:
-            # the Koopman model is fixed from here to the end of PPO's epochs: the
-            # latent of every stored transition, once, instead of in every minibatch
-            stored = self.storage.observations
-            flat = stored.view(-1)
-            stored[LATENT] = self.critic.latent(flat).view(*stored.batch_size, -1)
-            self.critic.stored_latent_is_current = True
-            try:
-                loss_dict, stats_dict = super().update()
-            finally:
-                self.critic.stored_latent_is_current = False
+            loss_dict, stats_dict, koopman_losses = self._update_with_koopman()
         loss_dict.update({k.replace("koopman/", "koopman_"): v for k, v in koopman_losses.items() if k != "koopman/beta"})
         if self.koopman is not None:
             a, _ = self.koopman.model.matrices()
@@ -149,6 +147,32 @@ class SkoopPPO(PPO):
             raise FloatingPointError(f"training diverged at iteration {self.iteration}: non-finite {', '.join(bad[:5])}")
         self.iteration += 1
         return loss_dict, stats_dict
+
+    def _update_with_koopman(self) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
+        stored = self.storage.observations
+        stored[LATENT] = self.critic.latent(stored.view(-1)).view(*stored.batch_size, -1)
+        job = None
+        if self.koopman.ready and self.koopman.cfg.background_update:
+            job = self._koopman_worker().submit(self.koopman.update, self.iteration)
+        self.critic.stored_latent_is_current = True
+        try:
+            loss_dict, stats_dict = super().update()
+        finally:
+            self.critic.stored_latent_is_current = False
+            if job is not None:
+                wait([job])  # even on Ctrl-C: a checkpoint must not catch the Koopman model mid-step
+        if job is not None:
+            koopman_losses = job.result()  # re-raises what the Koopman update raised
+        elif self.koopman.ready:
+            koopman_losses = self.koopman.update(self.iteration)
+        else:
+            koopman_losses = {}
+        return loss_dict, stats_dict, koopman_losses
+
+    def _koopman_worker(self) -> ThreadPoolExecutor:
+        if getattr(self, "_worker", None) is None:
+            self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="koopman-update")
+        return self._worker
 
     def _named_parameters(self):
         yield from (("actor." + n, p) for n, p in self.actor.named_parameters())

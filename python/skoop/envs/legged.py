@@ -21,7 +21,7 @@ import numpy as np
 from skoop.envs import rotations as rot
 from skoop.envs.sim import BatchedSim
 from skoop.robots import RobotSpec
-from skoop.symmetry import C2, Axial, Field, Invariant, Joints, Named, ObservationLayout, Polar, Rep, mirror_name
+from skoop.symmetry import C2, Axial, Field, Invariant, Joints, Named, ObservationLayout, Polar, Rep
 
 @dataclass
 class ControlConfig:
@@ -280,6 +280,11 @@ class LeggedTask:
         mid, half = (lo + hi) / 2, (hi - lo) / 2
         self.q_soft_limits = (mid - 0.95 * half, mid + 0.95 * half)
         self.feet = [f"{leg}_foot" for leg in r.legs]
+        # rear (R*) and front (F*) legs by name, and their indices into robot.legs
+        self.rear_legs = tuple(leg for leg in r.legs if leg[0] == "R")
+        self.front_legs = tuple(leg for leg in r.legs if leg[0] == "F")
+        self.rear_ids = np.array([r.legs.index(leg) for leg in self.rear_legs])
+        self.front_ids = np.array([r.legs.index(leg) for leg in self.front_legs])
         self.leg_of_joint = np.repeat(np.arange(len(r.legs)), len(r.joint_kinds))
         self.contact_names = list(r.contact_bodies)
         self.contact_slices = [self.sim.sensor_slice(f"contact_{b}") for b in self.contact_names]
@@ -290,8 +295,8 @@ class LeggedTask:
         # joint-space reflection for mirroring states and parameters
         perm, signs = r.symmetry.action("sagittal")
         self.joint_perm, self.joint_signs = np.asarray(perm), np.asarray(signs)
-        self.leg_perm = np.array([r.legs.index(mirror_name(leg, "sagittal")) for leg in r.legs])
-        self.body_perm = np.array([self.contact_names.index(mirror_name(b, "sagittal")) for b in self.contact_names])
+        self.leg_perm = np.array(Named(tuple(r.legs)).action("sagittal")[0])
+        self.body_perm = np.array(Named(tuple(self.contact_names)).action("sagittal")[0])
 
     def _standing_height(self, q: np.ndarray) -> float:
         """Base height at which the lowest foot just touches flat ground (+2 mm)."""
@@ -359,15 +364,16 @@ class LeggedTask:
 
     # ------------------------------------------------------------------ randomisation
 
+    def draw_parameter(self, lo_hi: tuple[float, float], shape: tuple[int, ...] = ()) -> np.ndarray:
+        """(num_envs, *shape) values uniform in lo_hi, or its midpoint with randomisation off."""
+        lo, hi = lo_hi
+        size = (self.num_envs,) + shape
+        return self.rng.uniform(lo, hi, size) if self.cfg.randomization.enabled else np.full(size, (lo + hi) / 2)
+
     def _randomize_at_creation(self) -> None:
         """Per-env physical parameters, fixed for the env's life (as the reference)."""
         dr, n, m = self.cfg.randomization, self.num_envs, self.model
-        on = dr.enabled
-
-        def draw(lo_hi, shape=()):
-            lo, hi = lo_hi
-            return self.rng.uniform(lo, hi, (n,) + shape) if on else np.full((n,) + shape, (lo + hi) / 2)
-
+        on, draw = dr.enabled, self.draw_parameter
         self.friction = np.full(n, self.cfg.friction) if self.cfg.friction is not None else draw(dr.friction)
         self.restitution = draw(dr.restitution) if on else np.zeros(n)
         self.added_mass = np.full(n, self.cfg.added_mass) if self.cfg.added_mass is not None else (draw(dr.added_mass) if on else np.zeros(n))
@@ -493,8 +499,7 @@ class LeggedTask:
         return self.contact_force[:, idx] > threshold
 
     def rear_terrain_height(self) -> np.ndarray:
-        rear = [i for i, leg in enumerate(self.robot.legs) if leg[0] == "R"]
-        return self.terrain_height(self.foot_pos[:, rear, :2]).mean(axis=1)
+        return self.terrain_height(self.foot_pos[:, self.rear_ids, :2]).mean(axis=1)
 
     # ------------------------------------------------------------------ step
 
@@ -570,8 +575,7 @@ class LeggedTask:
         margin = math.radians(5)
         near_limit = ((self.joint_pos < lo + margin) | (self.joint_pos > hi - margin)).any(axis=1) & (s > 3)
         window = (s >= 4) & (s <= self.cfg.allow_contact_steps)
-        rear = [i for i, leg in enumerate(self.robot.legs) if leg[0] == "R"]
-        rear_up = (self.foot_height[:, rear] > 0.06).any(axis=1) & window
+        rear_up = (self.foot_height[:, self.rear_ids] > 0.06).any(axis=1) & window
         jump = (np.abs(self.joint_pos - self.prev_joint_pos) > 0.3).any(axis=1) & window
         return contact | near_limit | rear_up | jump | self.extra_terminations()
 

@@ -19,10 +19,6 @@ LIFT_LOW, LIFT_TARGET = 0.15, 0.42  # base height band of the bipedal stance (m 
 FOOT_OFFSETS = {"FL": 0.5, "FR": 0.0, "RL": 0.0, "RR": 0.5}  # gait phase per foot: rear legs 180 deg apart
 
 
-def _rear(t: LeggedTask) -> list[int]:
-    return [i for i, leg in enumerate(t.robot.legs) if leg[0] == "R"]
-
-
 def foot_phases(t: LeggedTask) -> np.ndarray:
     """(N, legs) phase of each foot's gait cycle in [0, 1)."""
     return (t.gait_index[:, None] + np.array([FOOT_OFFSETS[leg] for leg in t.robot.legs])) % 1.0
@@ -97,7 +93,7 @@ def feet_slip(t: LeggedTask) -> np.ndarray:
 
 def feet_clearance(t: LeggedTask) -> np.ndarray:
     """Rear feet follow a swing-height profile while they should be in the air."""
-    rear = _rear(t)
+    rear = t.rear_ids
     p = foot_phases(t)[:, rear]
     phase = 1.0 - np.abs(1.0 - 2.0 * np.clip(2.0 * p - 1.0, 0.0, 1.0))
     target = 0.05 * phase + 0.02
@@ -114,10 +110,8 @@ def torque_limits(t: LeggedTask) -> np.ndarray:
 
 
 def rear_air(t: LeggedTask) -> np.ndarray:
-    legs = t.robot.legs
-    rear = [leg for leg in legs if leg[0] == "R"]
-    feet = t.contact(tuple(f"{leg}_foot" for leg in rear), 0.1)
-    calves = t.contact(tuple(f"{leg}_calf" for leg in rear), 0.1)
+    feet = t.contact(tuple(f"{leg}_foot" for leg in t.rear_legs), 0.1)
+    calves = t.contact(tuple(f"{leg}_calf" for leg in t.rear_legs), 0.1)
     return np.all(~feet, axis=1) + np.sum(calves & ~feet, axis=1)
 
 
@@ -146,8 +140,7 @@ def dof_pos_limits(t: LeggedTask) -> np.ndarray:
 def foot_shift(t: LeggedTask) -> np.ndarray:
     """First steps only: rear feet stay where they started (2 cm up), front
     feet drift neither backwards nor sideways."""
-    rear = _rear(t)
-    front = [i for i in range(len(t.robot.legs)) if i not in rear]
+    rear, front = t.rear_ids, t.front_ids
     start = t.first_foot_pos.copy()
     start[:, rear, 2] = 0.02
     rear_shift = np.sum(np.linalg.norm(t.foot_pos[:, rear] - start[:, rear], axis=2), axis=1)

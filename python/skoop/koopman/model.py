@@ -20,7 +20,7 @@ from torch import nn
 from skoop.koopman.config import KoopmanConfig
 from skoop.nn import EquivariantLinear, EquivariantMLP
 from skoop.nn.equivariant import plain_mlp
-from skoop.symmetry import Rep, SymmetryError
+from skoop.symmetry import Rep, SymmetryError, latent_rep
 
 
 class KoopmanModel(nn.Module):
@@ -109,9 +109,8 @@ def build_ecdae(cfg: KoopmanConfig, state_rep: Rep, action_rep: Rep) -> KoopmanM
     group = state_rep.group
     if action_rep.group != group:
         raise SymmetryError("state and action representations belong to different groups")
-    dims = [cfg.latent_multiplier * d for d in state_rep.isotypic.dims]
-    latent = Rep.isotypic_layout(group, dims, "koopman latent")
-    learned_dims = list(dims)
+    latent = latent_rep(state_rep, cfg.latent_multiplier)
+    learned_dims = list(latent.isotypic.dims)
     if cfg.constant_observable:
         if learned_dims[0] < 2:
             raise SymmetryError("a constant observable needs at least two trivial latent coordinates")

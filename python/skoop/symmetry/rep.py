@@ -100,16 +100,14 @@ class Rep:
         Pointwise nonlinearities commute with it (it permutes coordinates)."""
         if copies < 1:
             raise SymmetryError(f"a regular representation needs at least one copy, got {copies}")
-        n, mats = group.order, {}
+        actions = {}
         for i, g in enumerate(group.generators):
-            perm = np.empty(n * copies, dtype=np.int64)
+            perm = np.empty(group.order * copies, dtype=np.int64)
             for h in group.elements:
                 # (rho x)[(g h, c)] = x[(h, c)], i.e. out index g^h reads from h
                 perm[(h ^ (1 << i)) * copies + np.arange(copies)] = h * copies + np.arange(copies)
-            m = np.zeros((n * copies, n * copies))
-            m[np.arange(n * copies), perm] = 1.0
-            mats[g] = m
-        rep = cls(group, mats, name)
+            actions[g] = (perm, np.ones(len(perm)))
+        rep = cls.signed_perm(group, actions, name)
         rep.regular_copies = copies
         return rep
 
@@ -244,4 +242,4 @@ def latent_rep(state: Rep, multiplier: int, name: str = "koopman latent") -> Rep
     then each sign irrep's), as the ecDAE uses it."""
     if multiplier < 1:
         raise SymmetryError(f"latent multiplier must be at least 1, got {multiplier}")
-    return state.repeat(multiplier).in_isotypic_basis(name)
+    return Rep.isotypic_layout(state.group, [multiplier * d for d in state.isotypic.dims], name)

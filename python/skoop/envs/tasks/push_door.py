@@ -119,12 +119,10 @@ class PushDoor(LeggedTask):
         self.first_open_step = np.zeros(n, dtype=np.int64)  # 0: not yet
 
     def randomize_task_parameters(self) -> None:
-        d, n = self.cfg.door, self.num_envs
-        on = self.cfg.randomization.enabled
-        draw = lambda lo_hi: self.rng.uniform(*lo_hi, n) if on else np.full(n, sum(lo_hi) / 2)  # noqa: E731
-        self.door_density = draw(d.density)
-        self.hinge_friction = draw(d.hinge_friction)
-        self.hinge_damping = draw(d.hinge_damping)
+        d = self.cfg.door
+        self.door_density = self.draw_parameter(d.density)
+        self.hinge_friction = self.draw_parameter(d.hinge_friction)
+        self.hinge_damping = self.draw_parameter(d.hinge_damping)
 
     def apply_task_parameters(self) -> None:
         sim, (a, b, c) = self.sim, PANEL
@@ -224,16 +222,14 @@ class PushDoor(LeggedTask):
     def _feet_clearance(self) -> np.ndarray:
         """Rear feet lift by turns: targets 0.05 clip([sin 2 pi phi, -sin 2 pi phi], 0) + 0.02."""
         s = np.sin(2 * np.pi * self.gait_index)
-        target = 0.05 * np.clip(np.column_stack([s, -s]), 0.0, None) + 0.02
-        rear = [self.robot.legs.index(leg) for leg in ("RL", "RR")]
-        return np.sum((target - self.foot_height[:, rear]) ** 2, axis=1) * (self.episode_step > self.cfg.allow_contact_steps)
+        target = 0.05 * np.clip(np.column_stack([s, -s]), 0.0, None) + 0.02  # columns: RL, RR (rear_legs)
+        return np.sum((target - self.foot_height[:, self.rear_ids]) ** 2, axis=1) * (self.episode_step > self.cfg.allow_contact_steps)
 
     def termination_bodies(self) -> tuple[str, ...]:
         return PENALISED
 
     def extra_terminations(self) -> np.ndarray:
-        front = [self.robot.legs.index(leg) for leg in self.robot.legs if leg[0] == "F"]
-        return (self.foot_pos[:, front, 2] < 0.02).any(axis=1) & (self.episode_step > self.cfg.move_after_steps)
+        return (self.foot_pos[:, self.front_ids, 2] < 0.02).any(axis=1) & (self.episode_step > self.cfg.move_after_steps)
 
     # --- success, at the end of an episode (TASKS.md)
 

@@ -12,7 +12,6 @@ from skoop.envs import rewards as R
 from skoop.envs import rotations as rot
 from skoop.envs.commands import CommandConfig, HeadingCommands
 from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm, PenaltyWeights
-from skoop.robots import RobotSpec
 from skoop.symmetry import Field, Joints, Named, Polar, VelocityCommand
 
 #: bodies whose contacts the critic sees and the collision term counts
@@ -48,19 +47,15 @@ class StandDanceConfig(LeggedConfig):
 class StandDance(LeggedTask):
     cfg: StandDanceConfig
 
-    def __init__(self, cfg: StandDanceConfig, robot: RobotSpec):
-        # commands are drawn from the first reset on, inside LeggedTask.__init__;
-        # their timer step (dt) is only known once the scene is compiled
-        self.commands = HeadingCommands(cfg.commands, cfg.num_envs, 0.0, np.random.default_rng([cfg.seed, 1]))
-        super().__init__(cfg, robot)
-        self.commands.dt = self.dt
+    def _allocate(self) -> None:
+        super()._allocate()
+        # before the first reset draws commands; from their own random stream
+        self.commands = HeadingCommands(self.cfg.commands, self.num_envs, self.dt, np.random.default_rng([self.cfg.seed, 1]))
 
     # --- observations: declared once; the policy history and its symmetry follow
 
     def frame_terms(self) -> tuple[ObsTerm, ...]:
         joints = Joints(self.robot.symmetry)
-        rear = self.rear_legs
-        rear_idx = [self.robot.legs.index(leg) for leg in rear]
         return (
             ObsTerm(Field("projected_gravity", Polar()), lambda t: t.projected_gravity, noise=0.05),
             ObsTerm(Field("projected_forward", Polar()), lambda t: t.projected_forward, noise=0.05),
@@ -68,15 +63,11 @@ class StandDance(LeggedTask):
             ObsTerm(Field("joint_pos", joints), lambda t: t.joint_pos - t.default_q, noise=0.01),
             ObsTerm(Field("joint_vel", joints, self.cfg.joint_vel_scale), lambda t: t.joint_vel),
             ObsTerm(Field("last_action", joints), lambda t: t.actions),
-            ObsTerm(Field("rear_clock", Named(rear)), lambda t: np.sin(2 * np.pi * R.foot_phases(t)[:, rear_idx])),
+            ObsTerm(Field("rear_clock", Named(self.rear_legs)), lambda t: np.sin(2 * np.pi * R.foot_phases(t)[:, t.rear_ids])),
         )
 
     def privileged_terms(self) -> tuple[ObsTerm, ...]:
         return self.shared_privileged_terms(PENALISED)
-
-    @property
-    def rear_legs(self) -> tuple[str, ...]:
-        return tuple(leg for leg in self.robot.legs if leg[0] == "R")
 
     # --- rewards
 

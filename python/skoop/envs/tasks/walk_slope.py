@@ -74,7 +74,6 @@ class WalkSlope(StandDance):
         self.on_ramp = np.zeros(n, dtype=bool)
         self.on_ramp[: int(round(t.ramp_fraction * n))] = True
         self.level = self.rng.integers(0, t.max_initial_level + 1, n)
-        self._mocap_pos, self._mocap_quat = self.sim.mocap_pos, self.sim.mocap_quat
 
     @property
     def slope(self) -> np.ndarray:
@@ -90,9 +89,9 @@ class WalkSlope(StandDance):
         pos = top - RAMP_THICKNESS / 2 * normal
         flat = self.slope[ids] == 0
         pos[flat] = [0.0, 0.0, -10.0]  # flat terrain: the ramp is out of the way
-        self._mocap_pos[ids] = pos[:, None, :]
+        self.sim.mocap_pos[ids] = pos[:, None, :]
         # a rotation of -theta about y lifts the box's +x end
-        self._mocap_quat[ids] = np.stack([np.cos(-theta / 2), np.zeros_like(theta), np.sin(-theta / 2), np.zeros_like(theta)], axis=1)[:, None, :]
+        self.sim.mocap_quat[ids] = np.stack([np.cos(-theta / 2), np.zeros_like(theta), np.sin(-theta / 2), np.zeros_like(theta)], axis=1)[:, None, :]
 
     def terrain_height(self, xy: np.ndarray) -> np.ndarray:
         slope = self.slope.reshape((-1,) + (1,) * (xy.ndim - 2))

@@ -10,4 +10,5 @@ def test_run_reports_ratios_and_the_rollout_ceiling():
     for r in results[:3]:
         assert r.metrics["ratio_to_ppo"] > 0 and r.baselines_s["ppo"] > 0
     assert results[2].met is None, "the serial variant is reported, it has no goal of its own"
+    assert all(r.metrics["ratio_to_ppo_eqic"] > 0 for r in results[1:3])
     assert 0 < results[3].metrics["fraction"]

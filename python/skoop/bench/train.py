@@ -62,11 +62,10 @@ def _runner(task: str, algo: str, num_envs: int, threads: int, overrides: list[s
     return runner, cfg
 
 
-def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Callable[[str], None]) -> tuple[dict, dict, dict]:
-    """Median seconds per iteration, median per-round ratio to ppo, and
-    rollout env-steps/s per variant. The
-    variants take turns, one iteration each, in a rotating order, so that a
-    change of load on a shared machine hits them alike."""
+def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Callable[[str], None]) -> tuple[dict, dict]:
+    """Seconds of each timed iteration and rollout env-steps/s, per variant.
+    The variants take turns, one iteration each, in a rotating order, so that
+    a change of load on a shared machine hits them alike."""
     algos = [label for label, _, _ in sizes.variants]
     with tempfile.TemporaryDirectory() as d, contextlib.redirect_stdout(io.StringIO()):
         runners = {}
@@ -81,14 +80,16 @@ def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Cal
                 runners[algo][0].learn(1)
                 times[algo].append(time.perf_counter() - start)
             progress(f"[bench train] round {i + 1}/{sizes.iterations}: " + ", ".join(f"{a} {times[a][-1]:.2f} s" for a in algos))
-    per_it = {a: float(np.median(times[a])) for a in algos}
-    # each round's variants ran back to back: the median of the per-round
-    # ratios is robust to the load drifting between rounds
-    ratio = {a: float(np.median(np.asarray(times[a]) / np.asarray(times["ppo"]))) for a in algos}
     rollout = {}
     for algo, (runner, cfg) in runners.items():
         rollout[algo] = cfg.ppo.num_steps_per_env * sizes.num_envs / float(np.median(runner.collect_times[1:]))
-    return per_it, ratio, rollout
+    return times, rollout
+
+
+def _ratio(times: dict[str, list[float]], label: str, baseline: str) -> float:
+    # each round's variants ran back to back: the median of the per-round
+    # ratios is robust to the load drifting between rounds
+    return float(np.median(np.asarray(times[label]) / np.asarray(times[baseline])))
 
 
 def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
@@ -97,20 +98,25 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
     labels = [label for label, _, _ in sizes.variants]
     if "ppo" not in labels:
         raise ValueError("the train benchmark needs ppo, its baseline")
-    per_it, ratios, rollout = _interleaved(sizes, threads, overrides, progress)
+    times, rollout = _interleaved(sizes, threads, overrides, progress)
+    per_it = {label: float(np.median(t)) for label, t in times.items()}
     results = []
     for label, algo, _ in sizes.variants:
         if label == "ppo":
             continue
         goal, paper = (1.05, "1.135") if algo == "ppo-eqic" else (1.10, "1.34")
-        ratio = ratios[label]
+        ratio = _ratio(times, label, "ppo")
+        metrics = {"ratio_to_ppo": ratio}
+        if algo.startswith("skoop") and "ppo-eqic" in times:
+            # what the Koopman parts cost on top of the same equivariant networks
+            metrics["ratio_to_ppo_eqic"] = _ratio(times, label, "ppo-eqic")
         results.append(
             Result(
                 case=f"{label} vs ppo: seconds per iteration, {sizes.task}, {sizes.num_envs} envs x 24 steps{', 32-wide networks' if sizes.tiny_networks else ''}",
                 time_s=per_it[label],
                 baselines_s={"ppo": per_it["ppo"]},
                 goal=f"<= {goal}x ppo (paper: {paper}x)" if label == algo else "report",
-                metrics={"ratio_to_ppo": ratio},
+                metrics=metrics,
                 met=ratio <= goal if label == algo else None,
                 subject=label,
             )

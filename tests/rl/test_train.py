@@ -207,8 +207,8 @@ def test_exported_onnx_matches_the_torch_policy(algo, tmp_path):
 def test_a_short_skoop_run_learns(tmp_path):
     """skoop on stand-dance at the CPU default (64 envs), fixed seed: the mean
     episode return of the last iterations is well above that of the first ones.
-    Measured when written (seed 1, 40 iterations): 0.019 at iteration 10,
-    0.075 at 40; other seeds 0.014 -> 0.053 and 0.023 -> 0.031."""
+    Measured 2026-12-15 (iterations 5-10 -> last 5 of 40): seed 1 0.017 -> 0.057;
+    seeds 0, 2, 3: 0.016 -> 0.035, 0.014 -> 0.039, 0.017 -> 0.112."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     cfg = default_config("stand-dance", "skoop")

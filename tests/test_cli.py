@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import pytest
+import torch
 
 from skoop import cli
 
@@ -51,6 +52,14 @@ def test_console_script_is_on_path():
 def test_bench_sizes_that_do_not_apply_are_refused(capsys):
     assert cli.main(["bench", "nn", "--quick", "--num-envs", "8"]) == 2
     assert "--num-envs does not apply to the nn benchmark" in capsys.readouterr().err
+    assert cli.main(["bench", "nn", "--quick", "--device", "cuda"]) == 2
+    assert "--device does not apply to the nn benchmark" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error on a machine without a GPU")
+def test_bench_train_on_cuda_without_a_gpu_says_so(capsys):
+    assert cli.main(["bench", "train", "--quick", "--device", "cuda"]) == 2
+    assert "torch sees no CUDA device" in capsys.readouterr().err
 
 
 def test_module_entry_point():

@@ -39,7 +39,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     else:
         from skoop.bench import train as suite
     sizes = suite.Sizes.quick() if args.quick else suite.Sizes()
-    for name in ("num_envs", "iterations"):  # size options a suite may have
+    for name in ("num_envs", "iterations", "device"):  # size options a suite may have
         value = getattr(args, name)
         if not value:
             continue
@@ -228,6 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--num-envs", type=int, dest="num_envs", help="native, env, train: the number of envs (train default 256)")
     p.add_argument("--iterations", type=int, help="train: timed rounds (default 6)")
+    p.add_argument("--device", help="train: the policy's and learner's device, cpu or cuda (default cpu)")
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)
 

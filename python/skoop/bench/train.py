@@ -39,6 +39,7 @@ class Sizes:
         ("skoop serial", "skoop", ("koopman.background_update=false",)),
     )
     tiny_networks: bool = False  # 32-wide networks: a smoke test, not a measurement
+    device: str = "cpu"  # the policy's and learner's; physics runs on CPU threads
 
     @classmethod
     def quick(cls) -> Sizes:
@@ -94,7 +95,7 @@ def _ratio(times: dict[str, list[float]], label: str, baseline: str) -> float:
 
 def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
     tiny = ["model.hidden_dims=32,32", "koopman.hidden_dims=32,32", "koopman.batch_size=64", "koopman.replay_capacity=2000"]
-    overrides = [f"seed={seed}"] + (tiny if sizes.tiny_networks else [])
+    overrides = [f"seed={seed}", f"device={sizes.device}"] + (tiny if sizes.tiny_networks else [])
     labels = [label for label, _, _ in sizes.variants]
     if "ppo" not in labels:
         raise ValueError("the train benchmark needs ppo, its baseline")
@@ -112,7 +113,7 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
             metrics["ratio_to_ppo_eqic"] = _ratio(times, label, "ppo-eqic")
         results.append(
             Result(
-                case=f"{label} vs ppo: seconds per iteration, {sizes.task}, {sizes.num_envs} envs x 24 steps{', 32-wide networks' if sizes.tiny_networks else ''}",
+                case=f"{label} vs ppo: seconds per iteration, {sizes.task}, {sizes.num_envs} envs x 24 steps, {sizes.device}{', 32-wide networks' if sizes.tiny_networks else ''}",
                 time_s=per_it[label],
                 baselines_s={"ppo": per_it["ppo"]},
                 goal=f"<= {goal}x ppo (paper: {paper}x)" if label == algo else "report",

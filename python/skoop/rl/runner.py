@@ -186,8 +186,14 @@ class SkoopRunner(OnPolicyRunner):
             "alg": self.alg.save() if alg_state is None else alg_state,
             "iter": self.current_learning_iteration if iteration is None else iteration,
             "task": self.task.training_state(),
-            "rng": {"torch": torch.get_rng_state(), "numpy_task": self.task.rng.bit_generator.state},
+            "rng": {"torch": torch.get_rng_state(), "torch_cuda": self._cuda_rng_state(), "numpy_task": self.task.rng.bit_generator.state},
         }
+
+    def _uses_cuda(self) -> bool:
+        return torch.device(self.device).type == "cuda"
+
+    def _cuda_rng_state(self) -> list[torch.Tensor] | None:
+        return torch.cuda.get_rng_state_all() if self._uses_cuda() else None
 
     def save(self, path: str, infos: dict | None = None) -> None:
         path = Path(path)
@@ -200,6 +206,10 @@ class SkoopRunner(OnPolicyRunner):
         self.current_learning_iteration = state["iter"]
         self.task.load_training_state(state["task"])
         torch.set_rng_state(state["rng"]["torch"])
+        cuda_rng = state["rng"].get("torch_cuda")
+        if cuda_rng is not None and self._uses_cuda():
+            # on cuda, PPO's minibatch order and the action noise draw from these
+            torch.cuda.set_rng_state_all([s.cpu() for s in cuda_rng])
         self.task.rng.bit_generator.state = state["rng"]["numpy_task"]
         return {}
 

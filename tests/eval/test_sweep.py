@@ -22,6 +22,7 @@ def test_sweep_runs_resumes_and_skips(tmp_path, capsys):
     assert [checkpointed_iterations(r) for r in runs] == [1, 1]
     cfg = load_config(runs[1])
     assert (cfg.algo, cfg.seed, cfg.num_envs, cfg.env.sim_threads, cfg.torch_threads) == ("skoop", 3, 8, 1, 1)
+    assert not cfg.koopman.background_update, "one compute thread per process"
     capsys.readouterr()
     assert main(args + ["--iterations", "2"]) == 0  # a longer sweep continues the same runs
     printed = capsys.readouterr().out

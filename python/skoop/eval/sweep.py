@@ -52,8 +52,9 @@ def command(task: str, job: Job, iterations: int, num_envs: int | None, override
     cmd = base + ["--task", task, "--algo", job.algo, "--seed", str(job.seed), "--run-dir", str(job.run_dir)]
     if num_envs is not None:
         cmd += ["--num-envs", str(num_envs)]
-    # one physics thread and one torch thread per process: the processes are the parallelism
-    return cmd + ["env.sim_threads=1", "torch_threads=1", *overrides]
+    # one physics thread and one torch thread per process: the processes are the
+    # parallelism; the Koopman update runs in turn with PPO's (the same result)
+    return cmd + ["env.sim_threads=1", "torch_threads=1", "koopman.background_update=false", *overrides]
 
 
 @terminate_as_interrupt()  # a `kill` of the sweep stops and checkpoints its runs too

@@ -283,8 +283,8 @@ class LeggedTask:
         # rear (R*) and front (F*) legs by name, and their indices into robot.legs
         self.rear_legs = tuple(leg for leg in r.legs if leg[0] == "R")
         self.front_legs = tuple(leg for leg in r.legs if leg[0] == "F")
-        self.rear_ids = np.array([r.legs.index(leg) for leg in self.rear_legs])
-        self.front_ids = np.array([r.legs.index(leg) for leg in self.front_legs])
+        self.rear_ids = np.array([r.legs.index(leg) for leg in self.rear_legs], dtype=np.int64)
+        self.front_ids = np.array([r.legs.index(leg) for leg in self.front_legs], dtype=np.int64)
         self.leg_of_joint = np.repeat(np.arange(len(r.legs)), len(r.joint_kinds))
         self.contact_names = list(r.contact_bodies)
         self.contact_slices = [self.sim.sensor_slice(f"contact_{b}") for b in self.contact_names]

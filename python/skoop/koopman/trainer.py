@@ -44,6 +44,10 @@ class KoopmanTrainer:
     ):
         self.cfg = cfg
         self.device = torch.device(device)
+        if self.device.type == "cuda" and self.device.index is None:
+            # explicit: "cuda" means the calling thread's current device, and the
+            # update may run on another thread
+            self.device = torch.device("cuda", torch.cuda.current_device())
         self.dtype = dtype
         self.num_envs, self.state_dim, self.action_dim = num_envs, state_dim, action_dim
         self.model: KoopmanModel = build_model(cfg, state_dim, action_dim, state_rep, action_rep).to(self.device, dtype)

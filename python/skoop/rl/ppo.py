@@ -36,6 +36,20 @@ from skoop.symmetry import Rep
 LATENT, ACTION, STATE = "koopman_latent", "koopman_action", "koopman"
 
 
+def _join(job) -> None:
+    """Wait for `job`, through repeated Ctrl-C too; a Ctrl-C during the wait is
+    raised once the job is done."""
+    interrupted = False
+    while True:
+        try:
+            wait([job])
+            break
+        except KeyboardInterrupt:
+            interrupted = True
+    if interrupted:
+        raise KeyboardInterrupt
+
+
 class KoopmanCritic(MLPModel):
     """rsl-rl-lib's MLPModel whose input group "koopman_latent" is filled by
     the current Koopman model: z_{k+1} = A f(x_k) + B u_k when ``predict``,
@@ -152,15 +166,15 @@ class SkoopPPO(PPO):
         stored = self.storage.observations
         stored[LATENT] = self.critic.latent(stored.view(-1)).view(*stored.batch_size, -1)
         job = None
-        if self.koopman.ready and self.koopman.cfg.background_update:
-            job = self._koopman_worker().submit(self.koopman.update, self.iteration)
-        self.critic.stored_latent_is_current = True
         try:
+            if self.koopman.ready and self.koopman.cfg.background_update:
+                job = self._koopman_worker().submit(self.koopman.update, self.iteration)
+            self.critic.stored_latent_is_current = True
             loss_dict, stats_dict = super().update()
         finally:
             self.critic.stored_latent_is_current = False
             if job is not None:
-                wait([job])  # even on Ctrl-C: a checkpoint must not catch the Koopman model mid-step
+                _join(job)  # even on Ctrl-C: a checkpoint must not catch the Koopman model mid-step
         if job is not None:
             koopman_losses = job.result()  # re-raises what the Koopman update raised
         elif self.koopman.ready:

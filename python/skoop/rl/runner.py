@@ -192,8 +192,13 @@ class SkoopRunner(OnPolicyRunner):
     def _uses_cuda(self) -> bool:
         return torch.device(self.device).type == "cuda"
 
-    def _cuda_rng_state(self) -> list[torch.Tensor] | None:
-        return torch.cuda.get_rng_state_all() if self._uses_cuda() else None
+    def _cuda_device(self) -> torch.device:
+        d = torch.device(self.device)
+        return d if d.index is not None else torch.device("cuda", torch.cuda.current_device())
+
+    def _cuda_rng_state(self) -> torch.Tensor | None:
+        """The generator of the run's own GPU (not every visible one: a resume may see fewer)."""
+        return torch.cuda.get_rng_state(self._cuda_device()) if self._uses_cuda() else None
 
     def save(self, path: str, infos: dict | None = None) -> None:
         path = Path(path)
@@ -205,11 +210,12 @@ class SkoopRunner(OnPolicyRunner):
         self.alg.load(state["alg"], load_cfg, strict)
         self.current_learning_iteration = state["iter"]
         self.task.load_training_state(state["task"])
-        torch.set_rng_state(state["rng"]["torch"])
+        # RNG states are CPU byte tensors whatever map_location moved them to
+        torch.set_rng_state(state["rng"]["torch"].cpu())
         cuda_rng = state["rng"].get("torch_cuda")
         if cuda_rng is not None and self._uses_cuda():
-            # on cuda, PPO's minibatch order and the action noise draw from these
-            torch.cuda.set_rng_state_all([s.cpu() for s in cuda_rng])
+            # on cuda, PPO's minibatch order and the action noise draw from this
+            torch.cuda.set_rng_state(cuda_rng.cpu(), self._cuda_device())
         self.task.rng.bit_generator.state = state["rng"]["numpy_task"]
         return {}
 

@@ -222,7 +222,8 @@ class PushDoor(LeggedTask):
     def _feet_clearance(self) -> np.ndarray:
         """Rear feet lift by turns: targets 0.05 clip([sin 2 pi phi, -sin 2 pi phi], 0) + 0.02."""
         s = np.sin(2 * np.pi * self.gait_index)
-        target = 0.05 * np.clip(np.column_stack([s, -s]), 0.0, None) + 0.02  # columns: RL, RR (rear_legs)
+        turn = np.array([1.0 if leg == "RL" else -1.0 for leg in self.rear_legs])  # RL on +sin, RR on -sin
+        target = 0.05 * np.clip(s[:, None] * turn, 0.0, None) + 0.02
         return np.sum((target - self.foot_height[:, self.rear_ids]) ** 2, axis=1) * (self.episode_step > self.cfg.allow_contact_steps)
 
     def termination_bodies(self) -> tuple[str, ...]:

@@ -8,6 +8,7 @@ import os
 import platform
 import sys
 from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
 
 
 def cmd_info(args: argparse.Namespace) -> int:
@@ -72,8 +73,6 @@ def cmd_check_symmetry(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Train a variant on a task (or resume a run)."""
-    from pathlib import Path
-
     from skoop.rl.config import apply_overrides, default_config
     from skoop.rl.train import load_config, train
 
@@ -104,8 +103,6 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     """Write the run's actor as ONNX plus a JSON of its input layout and action scaling."""
-    from pathlib import Path
-
     from skoop.rl.export import export
 
     onnx_path, json_path = export(Path(args.run_dir), Path(args.out) if args.out else None)
@@ -133,8 +130,6 @@ def _list(kind):
 
 def cmd_eval(args: argparse.Namespace) -> int:
     """Success rate, TTC, CoT and SI (push-door); return, tracking and gait (others)."""
-    from pathlib import Path
-
     from skoop.eval.evaluate import evaluate, format_result
 
     # with --json, stdout carries the JSON only
@@ -156,8 +151,6 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from skoop.eval.analyze import analyze, format_result
 
     result = analyze(Path(args.run_dir), episodes=args.episodes, num_envs=args.num_envs, seed=args.seed, rtol=args.rtol)
@@ -167,8 +160,6 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_sim2sim(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from skoop.eval.sim2sim import sim2sim, format_result
 
     result = sim2sim(Path(args.run_dir), num_envs=args.num_envs, seconds=args.seconds, simulations=tuple(args.simulations), conditions=args.conditions, seed=args.seed)
@@ -177,8 +168,6 @@ def cmd_sim2sim(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from skoop.eval.sweep import sweep
 
     out = Path(args.out) if args.out else Path("runs") / "sweep" / args.task
@@ -186,8 +175,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from skoop.eval.report import report
 
     path = report([Path(r) for r in args.runs], Path(args.out))
@@ -196,8 +183,6 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_play(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from skoop.eval.play import RenderingUnavailable, play
 
     try:
@@ -257,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=64, help="episodes per side (rounded up to a multiple of the envs)")
     p.add_argument("--num-envs", type=int, default=32, dest="num_envs")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--gait-window", type=_pair, default=(100, 500), dest="gait_window", metavar="START,END", help="stand-dance steady-state window in steps")
+    p.add_argument("--gait-window", type=_pair, dest="gait_window", metavar="START,END", help="stand-dance steady-state window in steps (default: the reference's)")
     p.add_argument("--json", action="store_true", help="print the full result as JSON")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="settings of the evaluation env, e.g. env.episode_length_s=40")
     p.set_defaults(func=cmd_eval)

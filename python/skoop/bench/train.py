@@ -67,23 +67,23 @@ def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Cal
     """Seconds of each timed iteration and rollout env-steps/s, per variant.
     The variants take turns, one iteration each, in a rotating order, so that
     a change of load on a shared machine hits them alike."""
-    algos = [label for label, _, _ in sizes.variants]
+    labels = [label for label, _, _ in sizes.variants]
     with tempfile.TemporaryDirectory() as d, contextlib.redirect_stdout(io.StringIO()):
         runners = {}
         for i, (label, algo, extra) in enumerate(sizes.variants):
             progress(f"[bench train] building {label} on {sizes.task}, {sizes.num_envs} envs ...")
             runners[label] = _runner(sizes.task, algo, sizes.num_envs, threads, [*overrides, *extra], Path(d) / f"variant{i}")
-        times: dict[str, list[float]] = {a: [] for a in algos}
+        times: dict[str, list[float]] = {label: [] for label in labels}
         for i in range(sizes.iterations):
-            order = algos[i % len(algos):] + algos[: i % len(algos)]
-            for algo in order:
+            order = labels[i % len(labels):] + labels[: i % len(labels)]
+            for label in order:
                 start = time.perf_counter()
-                runners[algo][0].learn(1)
-                times[algo].append(time.perf_counter() - start)
-            progress(f"[bench train] round {i + 1}/{sizes.iterations}: " + ", ".join(f"{a} {times[a][-1]:.2f} s" for a in algos))
+                runners[label][0].learn(1)
+                times[label].append(time.perf_counter() - start)
+            progress(f"[bench train] round {i + 1}/{sizes.iterations}: " + ", ".join(f"{a} {times[a][-1]:.2f} s" for a in labels))
     rollout = {}
-    for algo, (runner, cfg) in runners.items():
-        rollout[algo] = cfg.ppo.num_steps_per_env * sizes.num_envs / float(np.median(runner.collect_times[1:]))
+    for label, (runner, cfg) in runners.items():
+        rollout[label] = cfg.ppo.num_steps_per_env * sizes.num_envs / float(np.median(runner.collect_times[1:]))
     return times, rollout
 
 

@@ -30,9 +30,16 @@ from skoop.robots import RobotSpec, get_robot
 
 #: stand-dance evaluation commands: v_x, v_y, heading offset (the reference's play setting)
 STAND_DANCE_COMMANDS = (0.0, 0.0, math.pi / 2)
+
+
+def fixed_commands(commands: tuple[float, float, float]) -> str:
+    """The env setting that fixes the commands to v_x, v_y and a heading offset."""
+    return f"env.commands.fixed={','.join(map(str, commands))}"
+
+
 def command_overrides(task: str) -> list[str]:
     """The evaluation commands of a task as env settings (stand-dance's fixed turn)."""
-    return [f"env.commands.fixed={','.join(map(str, STAND_DANCE_COMMANDS))}"] if task == "stand-dance" else []
+    return [fixed_commands(STAND_DANCE_COMMANDS)] if task == "stand-dance" else []
 
 
 GAIT_WINDOW = (100, 500)  # steps; the reference's steady-state window
@@ -129,9 +136,11 @@ def evaluate(
     overrides: list[str] = (),
     progress: Callable[[str], None] | None = print,
     run: LoadedRun | None = None,
-    gait_window: tuple[int, int] = GAIT_WINDOW,
+    gait_window: tuple[int, int] | None = None,
 ) -> dict:
-    """Evaluate a run; writes RUN_DIR/eval/eval[_ood].json and returns its content."""
+    """Evaluate a run; writes RUN_DIR/eval/eval[_ood].json and returns its content.
+    `gait_window` defaults to GAIT_WINDOW."""
+    gait_window = GAIT_WINDOW if gait_window is None else gait_window
     if episodes < 1:
         raise ValueError(f"--episodes must be at least 1, got {episodes}")
     if not 0 <= gait_window[0] < gait_window[1]:

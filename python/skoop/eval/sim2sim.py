@@ -18,12 +18,12 @@ offline here, so the second simulation is a different MuJoCo configuration.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from skoop.eval.evaluate import STAND_DANCE_COMMANDS, fixed_commands
 from skoop.eval.run import LoadedRun, eval_env_config, load_run, run_episodes, save_json
 
 CONDITIONS: dict[str, list[str]] = {
@@ -38,7 +38,7 @@ CONDITIONS: dict[str, list[str]] = {
 DIFFERENT_TIMESTEP = 0.002
 DIFFERENT_PHYSICS = ["env.physics.integrator=RK4", "env.physics.cone=elliptic", "env.physics.solver=CG", "env.physics.iterations=100", "env.physics.ls_iterations=50", "env.physics.impratio=10"]
 #: commands per task: v_x, v_y, heading offset added every resample
-COMMANDS = {"stand-dance": (0.0, 0.0, math.pi / 2), "walk-slope": (0.3, 0.0, 0.0)}
+COMMANDS = {"stand-dance": STAND_DANCE_COMMANDS, "walk-slope": (0.3, 0.0, 0.0)}
 
 
 def simulation_overrides(run: LoadedRun, simulation: str) -> list[str]:
@@ -81,7 +81,7 @@ def sim2sim(
     common = [
         "env.randomization.enabled=false",
         f"env.episode_length_s={seconds}",
-        f"env.commands.fixed={vx},{vy},{turn}",
+        fixed_commands((vx, vy, turn)),
         "env.commands.resample_s=10.0",
     ]
     result: dict = {

@@ -94,7 +94,6 @@ def sweep(
         while todo or running:
             while todo and len(running) < parallel:
                 job = todo.pop(0)
-                job.run_dir.parent.mkdir(parents=True, exist_ok=True)
                 job.start_iterations = checkpointed_iterations(job.run_dir)
                 cmd = command(task, job, iterations, num_envs, list(overrides))
                 job.run_dir.mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,7 @@ import pytest
 from skoop.cli import main
 from skoop.rl.train import checkpointed_iterations, load_config
 
+from ..processes import ignore_sigint
 from ..rl.tiny import TINY
 
 
@@ -53,16 +54,12 @@ def test_a_directory_of_another_run_is_refused(runs, tmp_path, capsys):
     assert "holds a run of walk-slope/ppo/seed 0" in capsys.readouterr().err
 
 
-def _ignore_sigint():  # what a shell does to a background job
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 @pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])
 def test_stopping_checkpoints_the_running_jobs(tmp_path, stop):
     """Ctrl-C in a terminal, or `kill` of a background sweep (SIGINT ignored)."""
     out = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "skoop.cli", "sweep", "--task", "stand-dance", "--algos", "ppo", "--seeds", "0", "--iterations", "100000", "--out", str(out), *TINY]
-    background = _ignore_sigint if stop == signal.SIGTERM else None
+    background = ignore_sigint if stop == signal.SIGTERM else None
     sweep = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=background)
     log = out / "ppo" / "seed0" / "train.log"
     deadline = time.monotonic() + 300

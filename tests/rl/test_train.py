@@ -16,6 +16,7 @@ from skoop.rl.config import VARIANTS, apply_overrides, default_config
 from skoop.rl.runner import rsl_rl_config
 from skoop.rl.train import EXIT_DIVERGED, EXIT_INTERRUPTED, build, latest_checkpoint, load_config, train
 
+from ..processes import ignore_sigint
 from .tiny import TINY
 
 
@@ -94,10 +95,6 @@ def test_a_resumed_run_has_the_state_it_was_saved_with(tmp_path):
     assert torch.equal(torch.get_rng_state(), saved["rng"]["torch"])
 
 
-def _ignore_sigint():  # what a shell does to a background job
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 @pytest.mark.parametrize("stop", ["SIGINT", "SIGTERM in the background"])
 def test_kill_and_resume(tmp_path, stop):
     """Ctrl-C, or SIGTERM where SIGINT is ignored (a background job, a
@@ -106,7 +103,7 @@ def test_kill_and_resume(tmp_path, stop):
     background = stop != "SIGINT"
     proc = subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        preexec_fn=_ignore_sigint if background else None,
+        preexec_fn=ignore_sigint if background else None,
     )
     lines = []
     for line in proc.stdout:

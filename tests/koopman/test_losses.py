@@ -25,7 +25,8 @@ def reference(model, x, u, squared, w):
     norm = (lambda v: (v**2).sum(-1)) if squared else (lambda v: np.sqrt((v**2).sum(-1) + 1e-12))
     z = x @ e.T
     sr = norm(x - z @ d.T).mean(-1)
-    zh, lp, sp = z[:, 0], [], []
+    zh = z[:, 0]  # the rollout starts at the encoded first state: t = k counts too
+    lp, sp = [norm(z[:, 0] - zh)], [norm(x[:, 0] - zh @ d.T)]
     for i in range(u.shape[1]):
         zh = zh @ a.T + u[:, i] @ b.T
         lp.append(norm(z[:, i + 1] - zh))

@@ -39,6 +39,32 @@ def test_symmetric_statistics_make_normalisation_equivariant():
     torch.testing.assert_close(norm(x @ m.T), norm(x) @ m.T)
 
 
+def test_symmetric_statistics_are_those_of_the_data_with_its_mirror_images():
+    """A one-hot seen on one side only (the door's side flag) has mirrored mean
+    0.5 and std 0.5, not the std 0 of each side's own samples."""
+    rng = np.random.default_rng(2)
+    data = rng.normal([1.0, 0.0, 0.3, 0.5], [0.0, 0.0, 2.0, 0.1], (300, 4))
+    norm = RunningNormalizer(4, REP)
+    for chunk in np.array_split(data, 7):
+        norm.update(chunk)
+    both = np.concatenate([data, data @ REP.matrix(1).T])
+    mean, std = norm.statistics()
+    np.testing.assert_allclose(mean.numpy(), both.mean(0), atol=1e-12)
+    # the group-averaged sample variances, each with its own ddof=1
+    np.testing.assert_allclose(std.numpy() ** 2, both.var(0) + 1e-8, rtol=2 / len(data))
+    assert std[0] == pytest.approx(0.5, rel=1e-3) and std[1] == std[0]
+    assert norm(torch.as_tensor(data)).abs().max() < 10
+
+
+def test_a_coordinate_that_never_varies_is_only_centred():
+    norm = RunningNormalizer(3)
+    norm.update(np.array([[1.0, 0.0, 2.0], [1.0, 0.0, 4.0], [1.0, 0.0, 3.0]]))
+    mean, std = norm.statistics()
+    np.testing.assert_allclose(std.numpy(), [1.0, 1.0, np.sqrt(1.0 + 1e-8)])
+    # the flag's unseen value 0 and the constant's unseen value 1 stay one unit off
+    torch.testing.assert_close(norm(torch.tensor([[0.0, 1.0, 3.0]], dtype=torch.float64)), torch.tensor([[-1.0, 1.0, 0.0]], dtype=torch.float64))
+
+
 def test_bad_input_raises():
     with pytest.raises(ValueError, match="NaN"):
         RunningNormalizer(2).update(np.array([[np.nan, 0.0]]))

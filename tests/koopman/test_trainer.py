@@ -14,7 +14,7 @@ def uniform(lo, hi, dim):
 
 def test_cdae_learns_a_lifted_linear_system_and_its_eigenvalues():
     torch.manual_seed(0)
-    cfg = KoopmanConfig(kind="cdae", hidden_dims=(64, 64), replay_capacity=64 * 200, batch_size=256)
+    cfg = KoopmanConfig(kind="cdae", hidden_dims=(64, 64), replay_capacity=64 * 200, batch_size=256, beta_anneal_iterations=100)
     trainer = KoopmanTrainer(cfg, num_envs=64, state_dim=2, action_dim=1)
     sim = Rollouts(trainer, linear_step, lift, 64, 40, seed=0, init=uniform(-1, 1, 2), actions=uniform(-1, 1, 1))
     sim.step(200)  # warm-up fills the replay
@@ -38,7 +38,7 @@ def test_cdae_learns_a_lifted_linear_system_and_its_eigenvalues():
 
 def train_symmetric(kind):
     torch.manual_seed(0)
-    cfg = KoopmanConfig(kind=kind, hidden_dims=(32, 32), replay_capacity=32 * 100, batch_size=128, minibatches_per_iteration=4)
+    cfg = KoopmanConfig(kind=kind, hidden_dims=(32, 32), replay_capacity=32 * 100, batch_size=128, minibatches_per_iteration=4, beta_anneal_iterations=100)
     trainer = KoopmanTrainer(cfg, 32, 2, 1, STATE_REP, ACTION_REP, dtype=torch.float64)
     # states and actions drawn asymmetrically: nothing in the data is mirrored
     sim = Rollouts(trainer, symmetric_step, lambda s: s, 32, 30, seed=0, init=uniform(0, 1, 2), actions=uniform(-1, 0.5, 1))
@@ -65,8 +65,8 @@ def test_cdae_errors_on_mirrored_trajectories_differ():
     assert max(train_symmetric("cdae")) > 1e-2
 
 
-def labelled_trainer(num_envs=4, **kw):
-    cfg = KoopmanConfig(hidden_dims=(8,), replay_capacity=num_envs * 30, batch_size=16, horizon=3, **kw)
+def labelled_trainer(num_envs=4, beta_anneal_iterations=100, **kw):
+    cfg = KoopmanConfig(hidden_dims=(8,), replay_capacity=num_envs * 30, batch_size=16, horizon=3, beta_anneal_iterations=beta_anneal_iterations, **kw)
     return KoopmanTrainer(cfg, num_envs, 3, 1)
 
 
@@ -125,7 +125,7 @@ def test_update_before_warm_up_and_bad_state_raise():
         trainer.update(0)
     with pytest.raises(ValueError, match="format"):
         trainer.load_state_dict({"format": 99})
-    other = KoopmanTrainer(KoopmanConfig(hidden_dims=(8,), replay_capacity=5 * 30, horizon=3), 5, 3, 1)
+    other = KoopmanTrainer(KoopmanConfig(hidden_dims=(8,), replay_capacity=5 * 30, horizon=3, beta_anneal_iterations=100), 5, 3, 1)
     with pytest.raises(ValueError, match="does not match"):
         trainer.load_state_dict(other.state_dict())
 
@@ -133,6 +133,8 @@ def test_update_before_warm_up_and_bad_state_raise():
 def test_beta_anneals_linearly():
     trainer = labelled_trainer(beta_anneal_iterations=100)
     assert [trainer.beta(i) for i in (0, 50, 100, 1000)] == pytest.approx([0.4, 0.7, 1.0, 1.0])
+    with pytest.raises(ValueError, match="beta_anneal_iterations is unset"):
+        labelled_trainer(beta_anneal_iterations=None)
 
 
 @pytest.mark.parametrize("kw", [dict(kind="edae"), dict(horizon=0), dict(learning_rate=0.0), dict(batch_size=0)])

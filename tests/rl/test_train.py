@@ -20,7 +20,6 @@ from ..processes import ignore_sigint
 from .tiny import TINY
 
 
-
 def tiny(task="stand-dance", algo="skoop", *extra, run_dir=None):
     cfg = apply_overrides(default_config(task, algo), TINY + list(extra))
     cfg.run_dir = str(run_dir) if run_dir else None
@@ -53,6 +52,35 @@ def test_the_critic_gets_the_predicted_latent(tmp_path):
     # the symmetric critic's input representation includes the latent's, in isotypic layout
     in_rep = alg.critic.mlp.in_rep
     assert in_rep.dim == runner.task.policy_layout.dim + runner.task.privileged_layout.dim + k.latent_dim
+
+
+def test_the_bootstrap_value_predicts_with_a_sampled_action(tmp_path):
+    runner = build(tiny(), tmp_path)
+    alg, obs = runner.alg, runner.env.get_observations()
+    with torch.inference_mode():
+        torch.manual_seed(3)
+        alg.compute_returns(obs)
+        torch.manual_seed(3)
+        sampled = alg.actor(obs, stochastic_output=True)
+        mean = alg.actor(obs)
+    assert torch.equal(obs["koopman_action"], sampled) and not torch.allclose(sampled, mean)
+
+
+def test_the_warm_up_fills_the_koopman_replay(tmp_path, capsys):
+    runner = build(tiny(), tmp_path)  # 8 envs x 8 steps a rollout; 800 env-steps of replay
+    k = runner.alg.koopman
+    assert runner.warm_up() == 13 and k.replay_full and k.replay.steps_added == 13 * 8
+    assert "filling the replay (800 env-steps) with 13 rollout(s)" in capsys.readouterr().out
+    assert runner.warm_up() == 0
+    too_big = build(tiny("stand-dance", "skoop", "koopman.batch_size=1000"), tmp_path / "big")
+    with pytest.raises(RuntimeError, match="fewer than a minibatch of 1000: raise koopman.replay_capacity"):
+        too_big.warm_up()
+
+
+def test_the_replay_weights_anneal_over_the_run(tmp_path):
+    assert build(tiny("stand-dance", "skoop", "iterations=7"), tmp_path / "a").alg.koopman.cfg.beta_anneal_iterations == 7
+    fixed = build(tiny("stand-dance", "skoop", "iterations=7", "koopman.beta_anneal_iterations=20000"), tmp_path / "b")
+    assert fixed.alg.koopman.cfg.beta_anneal_iterations == 20000
 
 
 def test_nopred_critic_gets_the_current_latent(tmp_path):

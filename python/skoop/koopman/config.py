@@ -47,7 +47,8 @@ class KoopmanConfig:
     eps: float = 1e-6
     beta_start: float = 0.4
     beta_end: float = 1.0
-    beta_anneal_iterations: int = 20_000
+    # None: over the run's iterations (METHOD.md: "over training"); the reference code used 20 000
+    beta_anneal_iterations: int | None = None
     save_replay: bool = True  # put the replay buffer into checkpoints
     # run the K minibatches on a second thread while PPO updates (the two
     # touch disjoint state; the result is the same as running them in turn)
@@ -60,7 +61,7 @@ class KoopmanConfig:
         if self.loss.norm not in ("squared", "l2"):
             raise ValueError(f"loss norm must be 'squared' or 'l2', got {self.loss.norm!r}")
         for name in ("latent_multiplier", "horizon", "minibatches_per_iteration", "batch_size", "beta_anneal_iterations"):
-            if getattr(self, name) < 1:
+            if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise ValueError(f"koopman {name} must be at least 1, got {getattr(self, name)}")
         if not self.learning_rate > 0:
             raise ValueError(f"koopman learning_rate must be > 0, got {self.learning_rate}")

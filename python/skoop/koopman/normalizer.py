@@ -4,8 +4,8 @@ Hand-written rather than rsl-rl-lib's EmpiricalNormalization because the
 equivariant model needs statistics that respect the symmetry: normalising
 with a mean that is not invariant, or stds that differ between mirrored
 coordinates, would break equivariance before the encoder sees the data. With
-a representation given, the mean is averaged over the group (rho(g) mu) and
-the variance over each orbit of coordinates.
+a representation given, the statistics are those of the data together with
+its images under the group (as if every state were also seen mirrored).
 """
 
 from __future__ import annotations
@@ -59,10 +59,17 @@ class RunningNormalizer(nn.Module):
             return torch.zeros_like(self.mean), torch.ones_like(self.mean)
         mean, var = self.mean, self.m2 / (self.count - 1)
         if self.symmetry is not None:
+            # the statistics of the data together with its images under the
+            # group: each image has mean rho(g) mu and variances |rho(g)| var,
+            # and spreads around the common mean by its offset from it
             mats, order = self.group_matrices, self.symmetry.group.order
-            mean = sum(m @ mean for m in mats) / order
-            var = sum(m.abs() @ var for m in mats) / order  # |rho| permutes variances
-        return mean, torch.sqrt(var + self.eps)
+            images = [m @ mean for m in mats]
+            mean = sum(images) / order
+            var = sum(m.abs() @ var + (image - mean) ** 2 for m, image in zip(mats, images)) / order
+        # a coordinate that does not vary in the data (a flag always set, a
+        # height always 0) is only centred: dividing by its ~0 std would turn
+        # an unseen value of it (the mirrored door) into an input of 10^4
+        return mean, torch.where(var > self.eps, torch.sqrt(var + self.eps), torch.ones_like(var))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         mean, std = self.statistics()

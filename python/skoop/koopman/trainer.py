@@ -42,6 +42,8 @@ class KoopmanTrainer:
         device: str | torch.device = "cpu",
         dtype: torch.dtype = torch.float32,
     ):
+        if cfg.beta_anneal_iterations is None:
+            raise ValueError("koopman beta_anneal_iterations is unset: a training run sets it to its iterations; give it for a trainer of your own")
         self.cfg = cfg
         self.device = torch.device(device)
         if self.device.type == "cuda" and self.device.index is None:
@@ -71,6 +73,11 @@ class KoopmanTrainer:
     def ready(self) -> bool:
         """Whether the replay holds enough windows for a minibatch (warm-up done)."""
         return len(self.replay) >= self.cfg.batch_size
+
+    @property
+    def replay_full(self) -> bool:
+        """Whether every env's part of the replay holds data (the warm-up's goal)."""
+        return self.replay.steps_added >= self.replay.slots_per_env
 
     def add(self, states: Any, actions: Any, episode_starts: Any) -> None:
         """One env step of all envs: states (N, d), the actions taken in them

@@ -136,8 +136,9 @@ class SkoopPPO(PPO):
 
     def compute_returns(self, obs: TensorDict) -> None:
         if self.koopman is not None:
-            # the last state's value needs an action for the predicted latent: the policy's mean
-            obs[ACTION] = self.actor(obs).detach()
+            # the last state's value needs an action for the predicted latent: a
+            # sampled one, as for every stored value (METHOD.md 4)
+            obs[ACTION] = self.actor(obs, stochastic_output=True).detach()
         super().compute_returns(obs)
 
     # --- learning

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import io
 import os
 import tempfile
@@ -61,7 +62,8 @@ def rsl_rl_config(cfg: TrainConfig, task: LeggedTask) -> dict:
     }
     if v.koopman:
         algorithm["koopman"] = {
-            "config": cfg.koopman,
+            # beta anneals over the whole run unless the config fixes its length
+            "config": dataclasses.replace(cfg.koopman, beta_anneal_iterations=cfg.koopman.beta_anneal_iterations or cfg.iterations),
             "predict": v.predict,
             "state_rep": task.frame_layout.rep(C2) if v.koopman == "ecdae" else None,
             "action_rep": task.robot.symmetry.rep(C2) if v.koopman == "ecdae" else None,
@@ -130,25 +132,35 @@ class SkoopRunner(OnPolicyRunner):
 
     # --- the Koopman warm-up: fill the replay before the first policy update
 
-    def warm_up(self, max_rollouts: int = 20) -> int:
-        """Collect rollouts with the initial policy until the Koopman replay can
-        fill a minibatch; returns how many were needed (0 without Koopman)."""
+    def warm_up(self) -> int:
+        """Collect rollouts with the initial policy until the Koopman replay is
+        full (METHOD.md 1; the reference's ceil(capacity / (envs x steps))
+        rollouts); returns how many were needed (0 without Koopman)."""
         k = self.alg.koopman
-        if k is None or k.ready:
+        if k is None or (k.replay_full and k.ready):
             return 0
+        steps = self.cfg["num_steps_per_env"]
+        needed = -(-(k.replay.slots_per_env - k.replay.steps_added) // steps)
+        print(f"[skoop] Koopman warm-up: filling the replay ({k.cfg.replay_capacity} env-steps) with {needed} rollout(s) of the initial policy", flush=True)
         obs = self.env.get_observations().to(self.device)
-        done = 0
+        done, start, reported = 0, time.monotonic(), time.monotonic()
         with torch.inference_mode():
-            while not k.ready:
-                if done == max_rollouts:
-                    raise RuntimeError(f"Koopman warm-up: {len(k.replay)} windows after {done} rollouts, fewer than a minibatch of {k.cfg.batch_size}")
-                for _ in range(self.cfg["num_steps_per_env"]):
+            while not k.replay_full:
+                for _ in range(steps):
                     actions = self.alg.act(obs)
                     obs, rewards, dones, extras = self.env.step(actions.to(self.env.device))
                     self.alg.process_env_step(obs.to(self.device), rewards.to(self.device), dones.to(self.device), extras)
                 self.alg.storage.clear()
                 done += 1
-        print(f"[skoop] Koopman warm-up: {done} rollout(s), {len(k.replay)} windows in the replay", flush=True)
+                if time.monotonic() - reported > 10:
+                    reported = time.monotonic()
+                    print(f"[skoop] Koopman warm-up: {done}/{needed} rollouts, {reported - start:.0f} s", flush=True)
+        if not k.ready:
+            raise RuntimeError(
+                f"Koopman warm-up: the full replay holds {len(k.replay)} windows of {k.cfg.horizon + 1} steps within an episode, "
+                f"fewer than a minibatch of {k.cfg.batch_size}: raise koopman.replay_capacity or lower koopman.batch_size"
+            )
+        print(f"[skoop] Koopman warm-up: {done} rollout(s) in {time.monotonic() - start:.1f} s, {len(k.replay)} windows in the replay", flush=True)
         return done
 
     # --- progress

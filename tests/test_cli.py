@@ -96,3 +96,35 @@ def test_train_rejects_bad_input_clearly(capsys):
     assert "unknown task 'moonwalk'" in capsys.readouterr().err
     assert cli.main(["train", "ppo.learnig_rate=1"]) == 2
     assert "learning_rate" in capsys.readouterr().err
+
+
+def test_a_run_directory_is_resumed_not_restarted(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert cli.main(["train", "--iterations", "1", "--run-dir", str(run), *TINY]) == 0
+    assert cli.main(["train", "--iterations", "2", "--run-dir", str(run), *TINY]) == 2
+    assert f"already holds a run with checkpoints: continue it with --resume {run}" in capsys.readouterr().err
+    assert cli.main(["train", "--resume", str(run), "--num-envs", "8", "--seed", "3"]) == 2
+    assert "--num-envs, --seed cannot change on --resume" in capsys.readouterr().err
+
+
+def test_the_written_config_is_the_one_that_runs(tmp_path):
+    import yaml
+
+    run = tmp_path / "run"
+    # TINY's num_envs=8 comes after --num-envs: the override wins, and the env section follows
+    assert cli.main(["train", "--iterations", "1", "--num-envs", "4", "--seed", "5", "--run-dir", str(run), *TINY]) == 0
+    written = yaml.safe_load((run / "config.yaml").read_text())
+    assert (written["num_envs"], written["env"]["num_envs"], written["env"]["seed"]) == (8, 8, 5)
+    assert cli.main(["train", "--resume", str(run), "--iterations", "2", "ppo.entropy_coef=0.02"]) == 0
+    written = yaml.safe_load((run / "config.yaml").read_text())
+    assert written["iterations"] == 2 and written["ppo"]["entropy_coef"] == 0.02
+
+
+def test_a_run_stopped_before_its_first_checkpoint_starts_again_on_resume(tmp_path, capsys):
+    run = tmp_path / "run"
+    assert cli.main(["train", "--iterations", "1", "--run-dir", str(run), *TINY]) == 0
+    for path in [run / "latest.pt", *run.glob("model_*.pt")]:
+        path.unlink()
+    assert cli.main(["train", "--resume", str(run)]) == 0
+    assert "has no checkpoint yet: starting the run again" in capsys.readouterr().out
+    assert (run / "latest.pt").is_file()

@@ -76,9 +76,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     from skoop.rl.config import apply_overrides, default_config
     from skoop.rl.train import load_config, train
 
-    if args.resume and args.config:
-        raise ValueError("--config applies to new runs; a resumed run keeps its own config.yaml")
     if args.resume:
+        fixed = [f"--{flag.replace('_', '-')}" for flag in ("task", "algo", "num_envs", "seed", "run_dir", "config") if getattr(args, flag) is not None]
+        if fixed:
+            raise ValueError(f"{', '.join(fixed)} cannot change on --resume: the run's config.yaml fixes them (--iterations, --device and key=value can)")
         run_dir = Path(args.resume)
         cfg = load_config(run_dir)
         for flag in ("iterations", "device"):
@@ -86,7 +87,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 setattr(cfg, flag, getattr(args, flag))
         apply_overrides(cfg, args.overrides)
         return train(cfg, resume=run_dir)
-    cfg = default_config(args.task, args.algo)
+    cfg = default_config(args.task or "stand-dance", args.algo or "skoop")
     if args.config:
         import yaml
 
@@ -218,14 +219,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_bench)
 
     p = sub.add_parser("train", help="train a variant on a task (small CPU defaults; configs/ for paper scale)")
-    p.add_argument("--task", default="stand-dance", help="stand-dance, walk-slope or push-door")
-    p.add_argument("--algo", default="skoop", help="ppo, ppo-eqic, skoop-nosym-nopred, skoop-nosym, skoop-nopred, skoop")
-    p.add_argument("--num-envs", type=int, dest="num_envs")
+    p.add_argument("--task", help="stand-dance (default), walk-slope or push-door")
+    p.add_argument("--algo", help="ppo, ppo-eqic, skoop-nosym-nopred, skoop-nosym, skoop-nopred, skoop (default)")
+    p.add_argument("--num-envs", type=int, dest="num_envs", help="default 64")
     p.add_argument("--iterations", type=int, help="total learning iterations of the run (also when resuming)")
     p.add_argument("--seed", type=int)
     p.add_argument("--device", help="cpu or cuda: the policy and learner; physics stays on CPU threads")
     p.add_argument("--run-dir", dest="run_dir", help="default: runs/<task>/<algo>/<time>")
-    p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its latest checkpoint")
+    p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its latest checkpoint (its config.yaml fixes task, algo, envs and seed)")
     p.add_argument("--config", metavar="YAML", help="a preset from configs/ (its settings apply before key=value overrides)")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="any setting, e.g. ppo.learning_rate=3e-4 env.randomization.enabled=false")
     p.set_defaults(func=cmd_train)

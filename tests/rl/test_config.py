@@ -54,6 +54,11 @@ def test_overrides_parse_by_field_type():
         ("koopman.loss.norm=l1", ValueError, "squared"),
         ("ppo=1", ValueError, "section"),
         ("ppo.learning_rate", ValueError, "key=value"),
+        ("save_interval=0", ValueError, "save_interval must be at least 1"),
+        ("ppo.num_mini_batches=0", ValueError, "ppo.num_mini_batches must be at least 1"),
+        ("device=gpu", ValueError, "device must be cpu, cuda or cuda:N"),
+        ("koopman.batch_size=0", ValueError, "koopman batch_size must be at least 1"),
+        ("env.num_envs=8", KeyError, "set num_envs, the run's"),
     ],
 )
 def test_bad_overrides_raise_naming_the_problem(override, error, match):

@@ -121,6 +121,14 @@ def test_a_resumed_run_has_the_state_it_was_saved_with(tmp_path):
     assert_same(runner.alg.save(), saved["alg"])
     assert runner.task.training_state() == saved["task"]
     assert torch.equal(torch.get_rng_state(), saved["rng"]["torch"])
+    # the rebuilt envs start new episodes, and so do their trajectories in the replay
+    assert runner.alg._episode_starts.all()
+    obs = runner.env.get_observations()
+    with torch.inference_mode():
+        for _ in range(3):
+            obs, rewards, dones, extras = runner.env.step(runner.alg.act(obs))
+            runner.alg.process_env_step(obs, rewards, dones, extras)
+    assert (runner.alg.koopman.replay.state_dict()["steps_in_episode"] <= 3).all()
 
 
 @pytest.mark.parametrize("stop", ["SIGINT", "SIGTERM in the background"])
@@ -168,21 +176,38 @@ def test_corrupt_and_missing_checkpoints_give_clear_errors(tmp_path):
         load_config(tmp_path / "elsewhere")
 
 
-def test_a_diverging_run_stops_with_the_last_good_state(tmp_path, monkeypatch):
+@pytest.mark.parametrize("where", ["last minibatch", "first minibatch"])
+def test_a_diverging_run_stops_with_the_last_good_state(tmp_path, monkeypatch, where):
+    """NaN weights and std from the third iteration's last optimizer step, or
+    from its first, which the next minibatch's sampling then meets."""
     from rsl_rl.algorithms import PPO
 
     real = PPO.update
     calls = {"n": 0}
 
-    def update_then_diverge(self):
-        out = real(self)
+    def update_and_diverge(self):
         calls["n"] += 1
-        if calls["n"] == 3:  # the optimizer step of the third iteration produced NaN weights
-            with torch.no_grad():
-                self.actor.mlp[0].weight.fill_(float("nan"))
-        return out
+        if calls["n"] != 3:
+            return real(self)
+        step = self.optimizer.step
+        steps = {"n": 0}
 
-    monkeypatch.setattr(PPO, "update", update_then_diverge)
+        def step_to_nan(*args, **kwargs):
+            out = step(*args, **kwargs)
+            steps["n"] += 1
+            if steps["n"] == (1 if where == "first minibatch" else 2):  # TINY: 2 minibatches
+                with torch.no_grad():
+                    self.actor.mlp[0].weight.fill_(float("nan"))
+                    self.actor.distribution.std_param.fill_(float("nan"))
+            return out
+
+        self.optimizer.step = step_to_nan
+        try:
+            return real(self)
+        finally:
+            del self.optimizer.step
+
+    monkeypatch.setattr(PPO, "update", update_and_diverge)
     cfg = tiny("stand-dance", "ppo", run_dir=tmp_path)
     cfg.iterations = 10
     assert train(cfg) == EXIT_DIVERGED
@@ -218,8 +243,10 @@ def test_exported_onnx_matches_the_torch_policy(algo, tmp_path):
     with torch.no_grad():
         want = actor(TensorDict({"policy": x}, batch_size=[5])).numpy()
     sess = onnxruntime.InferenceSession(str(onnx_path))
-    got = np.concatenate([sess.run(None, {sess.get_inputs()[0].name: x[i : i + 1].numpy()})[0] for i in range(5)])
-    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+    one_by_one = np.concatenate([sess.run(None, {sess.get_inputs()[0].name: x[i : i + 1].numpy()})[0] for i in range(5)])
+    np.testing.assert_allclose(one_by_one, want, rtol=1e-5, atol=1e-6)
+    batched = sess.run(None, {sess.get_inputs()[0].name: x.numpy()})[0]  # the batch axis is free
+    np.testing.assert_allclose(batched, want, rtol=1e-5, atol=1e-6)
     import onnx
 
     ops = {n.op_type for n in onnx.load(str(onnx_path)).graph.node}
@@ -329,3 +356,22 @@ def test_an_interrupted_update_waits_for_the_koopman_thread(tmp_path, monkeypatc
     monkeypatch.setattr(PPO, "update", lambda self: ({"value": 0.0}, {}))
     with pytest.raises(FloatingPointError, match="Koopman loss became nan"):
         alg.update()
+
+
+@pytest.mark.parametrize("layout", ["source checkout", "installed inside another repository"])
+def test_versions_record_skoops_own_git_state_only(tmp_path, monkeypatch, layout):
+    import skoop.rl.train as train_module
+
+    repo = tmp_path / "repo"
+    inner = repo / ("python/skoop/rl" if layout == "source checkout" else "lib/python3.11/site-packages/skoop/rl")
+    inner.mkdir(parents=True)
+    (inner.parent / "__init__.py").write_text("")
+    (inner / "train.py").write_text("")
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "--allow-empty", "-m", "x"], check=True)
+    monkeypatch.setattr(train_module, "__file__", str(inner / "train.py"))
+    versions = train_module._versions()
+    if layout == "source checkout":
+        assert train_module.source_checkout() == repo.resolve() and len(versions["git_commit"]) == 40
+    else:
+        assert train_module.source_checkout() is None and "git_commit" not in versions

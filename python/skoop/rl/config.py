@@ -8,6 +8,7 @@ learning rate and widths the reference used per task and variant family.
 from __future__ import annotations
 
 import dataclasses
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -93,6 +94,26 @@ class TrainConfig:
     @property
     def variant(self) -> Variant:
         return VARIANTS[self.algo]
+
+    def sync_env(self) -> None:
+        """The env section's copies of the run's env count and seed follow the run's."""
+        self.env.num_envs, self.env.seed = self.num_envs, self.seed
+
+
+def validate(cfg: TrainConfig) -> TrainConfig:
+    """What a field set one at a time (an override, a CLI flag) can get past the
+    dataclasses' own checks: raise a ValueError naming the setting."""
+    counts = {name: getattr(cfg, name) for name in ("num_envs", "iterations", "save_interval", "torch_threads")}
+    counts |= {f"ppo.{name}": getattr(cfg.ppo, name) for name in ("num_steps_per_env", "num_learning_epochs", "num_mini_batches")}
+    for name, value in counts.items():
+        if value < 1:
+            raise ValueError(f"{name} must be at least 1, got {value}")
+    if not re.fullmatch(r"cpu|cuda(:\d+)?", cfg.device):
+        raise ValueError(f"device must be cpu, cuda or cuda:N, got {cfg.device!r}")
+    if cfg.algo not in VARIANTS:
+        raise KeyError(f"unknown algorithm {cfg.algo!r}; variants: {sorted(VARIANTS)}")
+    cfg.koopman.__post_init__()
+    return cfg
 
 
 def default_config(task: str = "stand-dance", algo: str = "skoop") -> TrainConfig:
@@ -187,8 +208,10 @@ def apply_overrides(cfg: TrainConfig, overrides: list[str]) -> TrainConfig:
         hints = typing.get_type_hints(type(target))
         if dataclasses.is_dataclass(hints[name]):
             raise ValueError(f"{key} is a section; set one of its fields, e.g. {key}.{dataclasses.fields(hints[name])[0].name}=...")
+        if target is cfg.env and name in ("num_envs", "seed"):
+            raise KeyError(f"set {name}, the run's, not {key}: the env takes it from there")
         setattr(target, name, _convert(text.strip(), hints[name], key))
-    return cfg
+    return validate(cfg)
 
 
 # ---------------------------------------------------------------- (de)serialisation

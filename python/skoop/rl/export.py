@@ -52,8 +52,12 @@ def export(run_dir: Path, out_dir: Path | None = None) -> tuple[Path, Path]:
     module = plain.as_onnx()
     module.eval()
     onnx_path = out_dir / "policy.onnx"
+    inputs = module.get_dummy_inputs()
     with contextlib.redirect_stdout(io.StringIO()):
-        torch.onnx.export(module, module.get_dummy_inputs(), str(onnx_path), input_names=module.input_names, output_names=module.output_names, opset_version=18)
+        torch.onnx.export(
+            module, inputs, str(onnx_path), input_names=module.input_names, output_names=module.output_names,
+            dynamic_shapes=tuple({0: torch.export.Dim("batch")} for _ in inputs), opset_version=18,
+        )
     cfg = info["cfg"]
     robot = task.robot
     layout = [

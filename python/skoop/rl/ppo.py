@@ -144,11 +144,19 @@ class SkoopPPO(PPO):
     # --- learning
 
     def update(self) -> tuple[dict[str, float], dict[str, float]]:
-        if self.koopman is None:
-            loss_dict, stats_dict = super().update()
-            koopman_losses: dict[str, float] = {}
-        else:
-            loss_dict, stats_dict, koopman_losses = self._update_with_koopman()
+        try:
+            if self.koopman is None:
+                loss_dict, stats_dict = super().update()
+                koopman_losses: dict[str, float] = {}
+            else:
+                loss_dict, stats_dict, koopman_losses = self._update_with_koopman()
+        except (RuntimeError, ValueError) as e:
+            # a parameter that went NaN in one minibatch breaks the next one's
+            # sampling (torch.distributions' checks) before the end-of-update check
+            bad = self._non_finite_parameters()
+            if bad:
+                raise FloatingPointError(f"training diverged at iteration {self.iteration}: non-finite {', '.join(bad[:5])} ({e})") from e
+            raise
         loss_dict.update({k.replace("koopman/", "koopman_"): v for k, v in koopman_losses.items() if k != "koopman/beta"})
         if self.koopman is not None:
             a, _ = self.koopman.model.matrices()
@@ -156,8 +164,7 @@ class SkoopPPO(PPO):
             stats_dict["Koopman/replay_windows"] = float(len(self.koopman.replay))
             if koopman_losses:
                 stats_dict["Koopman/beta"] = koopman_losses["koopman/beta"]
-        bad = [k for k, v in {**loss_dict, **stats_dict}.items() if not math.isfinite(v)]
-        bad += [name for name, p in self._named_parameters() if not torch.isfinite(p).all()]
+        bad = [k for k, v in {**loss_dict, **stats_dict}.items() if not math.isfinite(v)] + self._non_finite_parameters()
         if bad:
             raise FloatingPointError(f"training diverged at iteration {self.iteration}: non-finite {', '.join(bad[:5])}")
         self.iteration += 1
@@ -189,6 +196,12 @@ class SkoopPPO(PPO):
             self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="koopman-update")
         return self._worker
 
+    def _non_finite_parameters(self) -> list[str]:
+        named = list(self._named_parameters())
+        if torch.stack([torch.isfinite(p).all() for _, p in named]).all():  # one device sync
+            return []
+        return [name for name, p in named if not torch.isfinite(p).all()]
+
     def _named_parameters(self):
         yield from (("actor." + n, p) for n, p in self.actor.named_parameters())
         yield from (("critic." + n, p) for n, p in self.critic.named_parameters())
@@ -210,7 +223,6 @@ class SkoopPPO(PPO):
     def save(self, include_replay: bool | None = None) -> dict:
         saved = super().save()
         saved["skoop_iteration"] = self.iteration
-        saved["skoop_episode_starts"] = self._episode_starts.clone()
         if self.koopman is not None:
             saved["koopman"] = self.koopman.state_dict(include_replay)
         return saved
@@ -218,8 +230,9 @@ class SkoopPPO(PPO):
     def load(self, loaded_dict: dict, load_cfg: dict | None = None, strict: bool = True) -> bool:
         result = super().load(loaded_dict, load_cfg, strict)
         self.iteration = int(loaded_dict.get("skoop_iteration", 0))
-        if "skoop_episode_starts" in loaded_dict:
-            self._episode_starts = loaded_dict["skoop_episode_starts"].clone()
+        # the envs restart their episodes on resume: the replay must not join
+        # their first states to the saved trajectories
+        self._episode_starts = torch.ones_like(self._episode_starts)
         if self.koopman is not None:
             if "koopman" not in loaded_dict:
                 raise ValueError("this checkpoint has no Koopman trainer state, but the run uses one")

@@ -12,7 +12,7 @@ import os
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO, Callable
 
 import numpy as np
 import torch
@@ -81,14 +81,17 @@ def rsl_rl_config(cfg: TrainConfig, task: LeggedTask) -> dict:
     }
 
 
-def atomic_save(obj: Any, path: Path) -> None:
-    """torch.save to a temporary file in the same directory, then rename: a
+def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> None:
+    """`write` into a temporary file in the same directory, then rename: a
     crash leaves either the old file or the new one, never half of one."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; the file gets what any other would
         with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -96,6 +99,11 @@ def atomic_save(obj: Any, path: Path) -> None:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def atomic_save(obj: Any, path: Path) -> None:
+    """torch.save, atomically (see atomic_write)."""
+    atomic_write(path, lambda f: torch.save(obj, f))
 
 
 def read_checkpoint(path: Path, map_location: str | torch.device) -> dict:
@@ -109,6 +117,12 @@ def read_checkpoint(path: Path, map_location: str | torch.device) -> dict:
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"checkpoint {path} is not a skoop checkpoint of format {CHECKPOINT_FORMAT}")
     return state
+
+
+def _clock(seconds: float) -> str:
+    """h:mm:ss, with the hours past 24 (a paper-scale run takes days)."""
+    minutes, secs = divmod(int(round(seconds)), 60)
+    return f"{minutes // 60:d}:{minutes % 60:02d}:{secs:02d}"
 
 
 class SkoopRunner(OnPolicyRunner):
@@ -180,7 +194,7 @@ class SkoopRunner(OnPolicyRunner):
         steps = self.cfg["num_steps_per_env"] * self.env.num_envs / max(kw["collect_time"] + kw["learn_time"], 1e-9)
         print(
             f"[it {it + 1:>5}/{self.total_iterations}] return {ret_s} | ep len {length} | value {kw['loss_dict']['value']:.4f}"
-            f"{koop_s} | {steps:7.0f} steps/s | {per_it:5.2f} s/it | ETA {time.strftime('%H:%M:%S', time.gmtime(eta))}",
+            f"{koop_s} | {steps:7.0f} steps/s | {per_it:5.2f} s/it | ETA {_clock(eta)}",
             flush=True,
         )
 

@@ -27,8 +27,8 @@ import torch
 import yaml
 
 from skoop.envs import RslRlVecEnv, make_task
-from skoop.rl.config import TrainConfig, from_dict, to_dict
-from skoop.rl.runner import SkoopRunner, rsl_rl_config
+from skoop.rl.config import TrainConfig, from_dict, to_dict, validate
+from skoop.rl.runner import SkoopRunner, atomic_write, rsl_rl_config
 
 EXIT_INTERRUPTED, EXIT_DIVERGED = 130, 3
 
@@ -40,15 +40,30 @@ def _versions() -> dict:
             out[dist] = version(dist)
         except PackageNotFoundError:
             out[dist] = None
-    try:
-        root = Path(__file__).resolve().parents[3]
-        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain"], capture_output=True, text=True, timeout=5)
-        if commit.returncode == 0:
-            out["git_commit"], out["git_dirty"] = commit.stdout.strip(), bool(dirty.stdout.strip())
-    except (OSError, subprocess.SubprocessError):
-        pass
+    root = source_checkout()
+    if root is not None:
+        try:
+            commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
+            dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain"], capture_output=True, text=True, timeout=5)
+            if commit.returncode == 0:
+                out["git_commit"], out["git_dirty"] = commit.stdout.strip(), bool(dirty.stdout.strip())
+        except (OSError, subprocess.SubprocessError):
+            pass
     return out
+
+
+def source_checkout() -> Path | None:
+    """The git work tree skoop runs from (an editable install), else None: an
+    installed copy in site-packages may sit inside some other repository
+    (a pyenv, a project's venv), whose commit is not skoop's."""
+    root = Path(__file__).resolve().parents[3]
+    if not (root / "python" / "skoop" / "__init__.py").is_file():
+        return None
+    try:
+        top = subprocess.run(["git", "-C", str(root), "rev-parse", "--show-toplevel"], capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return root if top.returncode == 0 and Path(top.stdout.strip()).resolve() == root else None
 
 
 def default_run_dir(cfg: TrainConfig) -> Path:
@@ -60,11 +75,14 @@ def build(cfg: TrainConfig, run_dir: Path) -> SkoopRunner:
     torch.manual_seed(cfg.seed)
     if cfg.device.startswith("cuda") and not torch.cuda.is_available():
         raise ValueError("--device cuda was asked for, but torch sees no CUDA device")
-    cfg.env.num_envs, cfg.env.seed = cfg.num_envs, cfg.seed
+    validate(cfg)
+    cfg.sync_env()
     task = make_task(cfg.task, cfg.env, cfg.robot)
     env = RslRlVecEnv(task, device=cfg.device)
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl-lib prints every model's structure
         runner = SkoopRunner(env, rsl_rl_config(cfg, task), str(run_dir), cfg.device, cfg.iterations)
+    checkout = source_checkout()  # rsl-rl stores the git diff of these into the run's git/
+    runner.logger.git_status_repos = [str(checkout)] if checkout is not None else []
     n_actor = sum(p.numel() for p in runner.alg.actor.parameters())
     n_critic = sum(p.numel() for p in runner.alg.critic.parameters())
     print(f"[skoop] actor {type(runner.alg.actor.mlp).__name__} ({n_actor} parameters), critic {type(runner.alg.critic.mlp).__name__} ({n_critic})", flush=True)
@@ -131,11 +149,19 @@ def terminate_as_interrupt():
 def train(cfg: TrainConfig, resume: Path | None = None) -> int:
     """Train (or resume) and return the process exit code."""
     run_dir = resume or Path(cfg.run_dir or default_run_dir(cfg))
-    run_dir.mkdir(parents=True, exist_ok=True)
+    if resume is not None and not (run_dir / "latest.pt").exists() and not any(run_dir.glob("model_*.pt")):
+        # stopped before its first checkpoint (in the warm-up, say): nothing to lose
+        print(f"[skoop] {run_dir} has no checkpoint yet: starting the run again from its config.yaml", flush=True)
+        resume = None
+    elif resume is None and (run_dir / "latest.pt").exists():
+        raise ValueError(f"{run_dir} already holds a run with checkpoints: continue it with --resume {run_dir}, or choose another --run-dir")
+    validate(cfg)
+    cfg.run_dir = str(run_dir)
+    cfg.sync_env()
+    # the configuration that runs, also after a resume changed --iterations, --device or settings
+    atomic_write(run_dir / "config.yaml", lambda f: f.write(yaml.safe_dump(to_dict(cfg), sort_keys=False).encode()))
     if resume is None:
-        cfg.run_dir = str(run_dir)
-        (run_dir / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
-        (run_dir / "versions.json").write_text(json.dumps(_versions(), indent=2))
+        atomic_write(run_dir / "versions.json", lambda f: f.write(json.dumps(_versions(), indent=2).encode()))
     runner = build(cfg, run_dir)
     if resume is not None:
         ckpt = latest_checkpoint(run_dir)

@@ -77,6 +77,16 @@ def test_the_warm_up_fills_the_koopman_replay(tmp_path, capsys):
         too_big.warm_up()
 
 
+def test_push_door_states_reach_the_ecdae_in_normalised_units(tmp_path):
+    """The door's side flag is the same in every training state; the mirrored
+    statistics must not blow it up (they once gave inputs of 5000)."""
+    runner = build(tiny("push-door", "skoop"), tmp_path)
+    runner.warm_up()
+    k = runner.alg.koopman
+    x = k.normalizer(torch.as_tensor(runner.task.last_obs["koopman"]))
+    assert x.abs().max() < 10
+
+
 def test_the_replay_weights_anneal_over_the_run(tmp_path):
     assert build(tiny("stand-dance", "skoop", "iterations=7"), tmp_path / "a").alg.koopman.cfg.beta_anneal_iterations == 7
     fixed = build(tiny("stand-dance", "skoop", "iterations=7", "koopman.beta_anneal_iterations=20000"), tmp_path / "b")

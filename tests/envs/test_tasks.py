@@ -80,6 +80,60 @@ def test_overrides_reach_the_physics():
     assert np.all(task.model.dof_armature[6:] == 0.002)
 
 
+def test_the_drawn_restitution_reaches_the_contacts():
+    """MuJoCo mixes the two geoms' solref in a contact: the damping ratio that
+    models the drawn restitution must be the contact's, not half of it."""
+    import mujoco
+
+    task = make_task("stand-dance", small("stand-dance"))
+    model, data = task.model, mujoco.MjData(task.model)
+    for env in (0, 5):
+        model.geom_solref[:] = task.sim.expand("geom_solref")[env]
+        data.qpos[:] = task.sim.qpos[env]
+        mujoco.mj_forward(model, data)
+        e = task.restitution[env]
+        want = -np.log(e) / np.sqrt(np.pi**2 + np.log(e) ** 2)
+        assert data.ncon > 0
+        for c in data.contact[: data.ncon]:
+            assert c.solref[1] == pytest.approx(want)
+
+
+def test_short_episodes_do_not_promote_the_command_curriculum():
+    task = make_task("stand-dance", small("stand-dance"))
+    w, ids = task.cfg.rewards.tracking_lin_vel, np.arange(task.num_envs)
+    task.common_step = task.max_episode_length  # the curriculum's turn
+    start = list(task.commands.v_x_range)
+    task.episode_step[:] = 50
+    task.episode_sums["tracking_lin_vel"][:] = 0.9 * w * task.dt * 50  # tracked well, but for 1 s only
+    task.update_curricula(ids, {})
+    assert task.commands.v_x_range == start
+    task.episode_step[:] = task.max_episode_length
+    task.episode_sums["tracking_lin_vel"][:] = 0.9 * w * task.dt * task.max_episode_length
+    task.update_curricula(ids, {})
+    assert task.commands.v_x_range[1] > start[1]
+
+
+def test_door_pushes_also_slow_the_robot_down():
+    task = make_task("push-door", small("push-door"))
+    dv = np.concatenate([task.push_change(0.2) for _ in range(100)])
+    assert dv[:, 0].min() >= -0.4 and dv[:, 0].max() <= 0.2 and dv[:, 1].min() >= -0.2 and dv[:, 1].max() <= 0.2
+    assert dv[:, 0].mean() == pytest.approx(-0.1, abs=0.02) and dv[:, 1].mean() == pytest.approx(0.0, abs=0.02)
+
+
+def test_evaluation_keeps_the_centre_of_mass_in_place():
+    assert np.any(make_task("stand-dance", small("stand-dance")).com_offset != 0)
+    assert np.all(make_task("stand-dance", small("stand-dance", eval_mode=True)).com_offset == 0)
+
+
+def test_robots_past_the_top_slope_level_go_to_a_random_level():
+    task = make_task("walk-slope", small("walk-slope"))
+    top, ids = task.cfg.terrain.levels - 1, np.arange(task.num_envs)
+    task.level[:] = top
+    task.start_pos[:] = task.base_pos - np.array([2.0, 0.0, 0.0])  # travelled 2 m: up
+    task.update_curricula(ids, {})
+    assert np.all((task.level >= 0) & (task.level <= top)) and np.any(task.level != top)
+
+
 def test_eval_mode_turns_off_noise_and_pushes():
     task = make_task("stand-dance", small("stand-dance", eval_mode=True))
     np.testing.assert_array_equal(task.frame(), task.frame())  # no noise: the same state reads the same

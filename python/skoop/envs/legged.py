@@ -126,7 +126,7 @@ class LeggedConfig:
     reward_curriculum: RewardCurriculumConfig = field(default_factory=RewardCurriculumConfig)
     allow_contact_steps: int = 30  # the first steps in which feet and rear calves may touch
     joint_vel_scale: float = 0.0  # the reference feeds joint velocities x 0
-    eval_mode: bool = False  # no pushes, no observation noise, no curricula
+    eval_mode: bool = False  # no pushes, no observation noise, no curricula, no CoM offset
     ood_orientation_deg: float = 0.0  # initial roll, pitch, yaw each + U(+-this) (paper: 15)
     # overrides for robustness tests (None: use the randomisation)
     friction: float | None = None
@@ -378,7 +378,7 @@ class LeggedTask:
         self.restitution = draw(dr.restitution) if on else np.zeros(n)
         self.added_mass = np.full(n, self.cfg.added_mass) if self.cfg.added_mass is not None else (draw(dr.added_mass) if on else np.zeros(n))
         self.com_offset = np.zeros((n, 3))
-        if on:
+        if on and not self.cfg.eval_mode:  # the reference evaluates with the CoM where it belongs
             self.com_offset[:, [0, 2]] = self.rng.uniform(*dr.com_offset_xz, (n, 2))
         self.joint_friction = draw(dr.joint_friction, (self.nj,))
         self.joint_damping = draw(dr.joint_damping, (self.nj,))
@@ -401,7 +401,9 @@ class LeggedTask:
         solref = sim.expand("geom_solref")
         e = np.clip(self.restitution, 1e-6, 0.99)
         z = np.where(self.restitution <= 1e-6, 1.0, -np.log(e) / np.sqrt(np.pi**2 + np.log(e) ** 2))
-        solref[:, self.robot_geoms, 1] = z[:, None]
+        # on every geom of the env: MuJoCo averages the two geoms' solref in a
+        # contact, so a robot-only value would be halfway to the floor's z = 1
+        solref[:, :, 1] = z[:, None]
         mass = sim.expand("body_mass")
         for i, name in enumerate(self.contact_names):
             mass[:, m.body(name).id] = m.body(name).mass[0] + self.link_mass_offset[:, i]
@@ -521,6 +523,8 @@ class LeggedTask:
         self.common_step += 1
         self.gait_index = (self.gait_index + self.dt * self.gait_frequency) % 1.0
         self._refresh()
+        first = self.episode_step == 1
+        self.first_foot_pos[first] = self.foot_pos[first]  # foot_shift's reference: after the first step
         self.pre_reward_update()
         for name, value in self.step_metrics().items():
             self.metric_sums.setdefault(name, np.zeros(self.num_envs))[:] += value
@@ -616,7 +620,11 @@ class LeggedTask:
             v = 0.0 if self.cfg.eval_mode else self.cfg.randomization.push_velocity
         if v <= 0 or self.common_step % self.push_interval:
             return
-        self.sim.qvel[:, 0:2] += self.rng.uniform(-v, v, (self.num_envs, 2))
+        self.sim.qvel[:, 0:2] += self.push_change(v)
+
+    def push_change(self, v: float) -> np.ndarray:
+        """(num_envs, 2) change of the base's v_xy at a push of size `v`."""
+        return self.rng.uniform(-v, v, (self.num_envs, 2))
 
     # ------------------------------------------------------------------ observations
 

@@ -110,8 +110,9 @@ def torque_limits(t: LeggedTask) -> np.ndarray:
 
 
 def rear_air(t: LeggedTask) -> np.ndarray:
-    feet = t.contact(tuple(f"{leg}_foot" for leg in t.rear_legs), 0.1)
-    calves = t.contact(tuple(f"{leg}_calf" for leg in t.rear_legs), 0.1)
+    # touching means 1 N here (the reference's rule), 0.1 N in collision
+    feet = t.contact(tuple(f"{leg}_foot" for leg in t.rear_legs), 1.0)
+    calves = t.contact(tuple(f"{leg}_calf" for leg in t.rear_legs), 1.0)
     return np.all(~feet, axis=1) + np.sum(calves & ~feet, axis=1)
 
 
@@ -138,12 +139,15 @@ def dof_pos_limits(t: LeggedTask) -> np.ndarray:
 
 
 def foot_shift(t: LeggedTask) -> np.ndarray:
-    """First steps only: rear feet stay where they started (2 cm up), front
-    feet drift neither backwards nor sideways."""
+    """Steps 1 to allow_contact_steps - 1 (the reference's `<`): the rear feet's
+    mean distance from where the first step left them, held 2 cm above the
+    ground under them, plus the front feet's mean backward-and-sideways drift
+    (the length of the two together)."""
     rear, front = t.rear_ids, t.front_ids
-    start = t.first_foot_pos.copy()
-    start[:, rear, 2] = 0.02
-    rear_shift = np.sum(np.linalg.norm(t.foot_pos[:, rear] - start[:, rear], axis=2), axis=1)
+    target = t.first_foot_pos[:, rear].copy()
+    target[..., 2] = 0.02 + t.terrain_height(t.foot_pos[:, rear, :2])
+    rear_shift = np.linalg.norm(t.foot_pos[:, rear] - target, axis=2).mean(axis=1)
     back = np.clip(t.first_foot_pos[:, front, 0] - t.foot_pos[:, front, 0], 0.0, None)
     side = np.abs(t.foot_pos[:, front, 1] - t.first_foot_pos[:, front, 1])
-    return (rear_shift + np.sum(back + side, axis=1)) * (t.episode_step <= t.cfg.allow_contact_steps)
+    front_shift = np.hypot(back, side).mean(axis=1)
+    return (rear_shift + front_shift) * (t.episode_step < t.cfg.allow_contact_steps)

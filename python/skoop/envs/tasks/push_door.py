@@ -62,6 +62,7 @@ class PushDoorConfig(LeggedConfig):
     door: DoorConfig = field(default_factory=DoorConfig)
     upright_lean: float = 0.2
     move_after_steps: int = 80  # forward progress counts, and front feet may not touch, after this
+    backward_push: float = 0.2  # m/s: every push also slows v_x by up to this (REFERENCE_NOTES 4.2)
 
     def mirrored(self) -> PushDoorConfig:
         """The mirrored task: the door on the other side."""
@@ -243,6 +244,12 @@ class PushDoor(LeggedTask):
         first = self.first_open_step[ids]
         out["time_to_open"] = np.where(first > 0, first * self.dt, np.nan)
         return out
+
+    def push_change(self, v: float) -> np.ndarray:
+        """The reference's door pushes also take U(0, backward_push) m/s off v_x."""
+        dv = super().push_change(v)
+        dv[:, 0] -= self.rng.uniform(0.0, self.cfg.backward_push, self.num_envs)
+        return dv
 
     def update_curricula(self, ids: np.ndarray, log: dict) -> None:
         log["episode/success"] = float(np.mean(self.finished["success"]))

@@ -104,7 +104,8 @@ class StandDance(LeggedTask):
             return
         w = self.cfg.rewards.tracking_lin_vel
         if w > 0 and "tracking_lin_vel" in self.episode_sums:
-            per_step = float(np.mean(self.episode_sums["tracking_lin_vel"][ids] / np.maximum(self.episode_step[ids], 1)))
+            # per step of a whole episode, as the reference: short episodes do not promote
+            per_step = float(np.mean(self.episode_sums["tracking_lin_vel"][ids])) / self.max_episode_length
             self.commands.promote(per_step / self.dt, w)
         log["curriculum/v_x_max"] = self.commands.v_x_range[1]
 

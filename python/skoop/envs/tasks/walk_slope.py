@@ -112,7 +112,10 @@ class WalkSlope(StandDance):
             commanded = 0.5 * np.abs(self.commands.values[ids, 0]) * self.cfg.episode_length_s
             up = travelled > t.promote_distance
             down = (travelled < commanded) & (self.episode_step[ids] > 100) & ~up
-            self.level[ids] = np.clip(self.level[ids] + up - down, 0, t.levels - 1)
+            level = np.maximum(self.level[ids] + up - down, 0)
+            solved = level >= t.levels  # the reference sends these to a random level, not back to the top
+            level[solved] = self.rng.integers(0, t.levels, int(solved.sum()))
+            self.level[ids] = level
         log["curriculum/terrain_level"] = float(np.mean(self.level[self.on_ramp])) if self.on_ramp.any() else 0.0
 
     def mirror_task_state(self, src: np.ndarray, dst: np.ndarray) -> None:

@@ -1,0 +1,37 @@
+"""Reward terms against hand-worked geometry (they are pure functions of the task's state)."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from skoop.envs import rewards
+
+
+def feet_task(foot_pos, first_foot_pos, episode_step, ground=0.0):
+    return SimpleNamespace(
+        front_ids=np.array([0, 1]), rear_ids=np.array([2, 3]),  # FL, FR, RL, RR
+        foot_pos=np.array([foot_pos], dtype=float), first_foot_pos=np.array([first_foot_pos], dtype=float),
+        terrain_height=lambda xy: np.full(xy.shape[:-1], ground),
+        episode_step=np.array([episode_step]), cfg=SimpleNamespace(allow_contact_steps=30),
+    )
+
+
+@pytest.mark.parametrize("ground", [0.0, 0.1])
+def test_foot_shift_averages_the_rear_distance_and_the_front_drift(ground):
+    first = [[0.2, 0.1, 0.02], [0.2, -0.1, 0.02], [-0.3, 0.1, 0.05], [-0.3, -0.1, 0.05]]
+    now = [
+        [0.17, 0.14, 0.03],  # FL: 3 cm back, 4 cm aside -> 5 cm
+        [0.30, -0.10, 0.10],  # FR: forward and up only -> 0
+        [-0.3, 0.1, 0.02 + ground],  # RL: on its target, 2 cm above the ground -> 0
+        [-0.27, -0.1, 0.06 + ground],  # RR: 3 cm forward, 4 cm too high -> 5 cm
+    ]
+    assert rewards.foot_shift(feet_task(now, first, 5, ground)) == pytest.approx([0.025 + 0.025])
+    assert rewards.foot_shift(feet_task(now, first, 29, ground)) == pytest.approx([0.05])
+    assert rewards.foot_shift(feet_task(now, first, 30, ground)) == pytest.approx([0.0])
+
+
+def test_rear_air_counts_a_touch_of_at_least_1_newton():
+    forces = {"RL_foot": 0.5, "RR_foot": 0.5, "RL_calf": 0.0, "RR_calf": 3.0}  # feet barely touching
+    t = SimpleNamespace(rear_legs=("RL", "RR"), contact=lambda names, threshold: np.array([[forces[n] > threshold for n in names]]))
+    assert rewards.rear_air(t) == pytest.approx([1 + 1])  # both feet airborne, and RR's calf down without its foot

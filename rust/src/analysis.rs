@@ -64,7 +64,8 @@ fn evd_failed(e: impl std::fmt::Debug) -> Error {
 fn balancing_scale(a: &Matrix) -> f64 {
     let m = a.data.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     if m > 0.0 {
-        (-m.log2().round()).exp2()
+        // at most 2^1000: for a subnormal m, 1 / m itself would overflow
+        (-m.log2().round()).min(1000.0).exp2()
     } else {
         1.0
     }
@@ -205,11 +206,13 @@ pub fn invariant_mode(a: &Matrix) -> Result<InvariantMode> {
         .min_by(|&i, &j| distance(&lambdas[i]).total_cmp(&distance(&lambdas[j])))
         .expect("n >= 1");
     let lam = lambdas[index];
-    let scale = lambdas.iter().map(|l| l.norm()).fold(1.0, f64::max);
-    let partner = if lam.im.abs() > 1e-12 * scale {
+    // the conjugate, where it is nearer to conj(lambda) than lambda itself: a
+    // pair 1e-13 off the real axis needs it as much as any other pair
+    let partner = if lam.im != 0.0 {
         (0..n)
             .filter(|&j| j != index)
             .min_by(|&i, &j| (lambdas[i] - lam.conj()).norm().total_cmp(&(lambdas[j] - lam.conj()).norm()))
+            .filter(|&j| (lambdas[j] - lam.conj()).norm() < 2.0 * lam.im.abs())
     } else {
         None
     };

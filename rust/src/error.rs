@@ -63,6 +63,13 @@ pub(crate) fn try_with_capacity<T>(len: usize, what: &str) -> Result<Vec<T>> {
     Ok(v)
 }
 
+/// The iterator's items, allocated as in [`try_with_capacity`].
+pub(crate) fn try_collect<T>(items: impl ExactSizeIterator<Item = T>, what: &str) -> Result<Vec<T>> {
+    let mut v = try_with_capacity(items.len(), what)?;
+    v.extend(items);
+    Ok(v)
+}
+
 /// `len` copies of `value`, allocated as in [`try_with_capacity`].
 pub(crate) fn try_vec<T: Clone>(len: usize, value: T, what: &str) -> Result<Vec<T>> {
     let mut v = try_with_capacity(len, what)?;

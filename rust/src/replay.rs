@@ -13,7 +13,7 @@
 //! for the buffer's lifetime, so a priority update for a window that has since
 //! been overwritten is recognised and dropped instead of landing on new data.
 
-use crate::error::{checked_product, ensure_finite, invalid, try_vec, try_with_capacity, Error, Result};
+use crate::error::{checked_product, ensure_finite, invalid, try_collect, try_vec, try_with_capacity, Error, Result};
 use crate::sumtree::SumTree;
 use rand::SeedableRng;
 use rand_pcg::Pcg64;
@@ -280,11 +280,11 @@ impl SequenceReplay {
         // w_i = (N P(i))^-beta / max_j w_j over this batch
         let total = self.tree.total();
         let count = self.num_valid as f64;
-        let raw: Vec<f64> = priorities.iter().map(|&p| (count * p / total).powf(-beta)).collect();
+        let raw = try_collect(priorities.iter().map(|&p| (count * p / total).powf(-beta)), what)?;
         let max_w = raw.iter().cloned().fold(0.0, f64::max);
-        let weights = raw.iter().map(|w| (w / max_w) as f32).collect();
+        let weights = try_collect(raw.iter().map(|w| (w / max_w) as f32), what)?;
 
-        let ids = leaves.iter().map(|&leaf| self.window_id(leaf)).collect();
+        let ids = try_collect(leaves.iter().map(|&leaf| self.window_id(leaf)), what)?;
         Ok(Batch { states, actions, weights, ids })
     }
 
@@ -379,6 +379,12 @@ impl SequenceReplay {
         if let Some(i) = (0..s * n).find(|&i| !state.valid[i] && state.priorities[i] != 0.0) {
             return Err(invalid(format!(
                 "replay state is inconsistent: window leaf {i} is not sampleable but has priority {}",
+                state.priorities[i]
+            )));
+        }
+        if let Some(i) = (0..s * n).find(|&i| state.valid[i] && !(state.priorities[i] > 0.0)) {
+            return Err(invalid(format!(
+                "replay state is inconsistent: window leaf {i} is sampleable but has priority {}",
                 state.priorities[i]
             )));
         }

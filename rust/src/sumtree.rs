@@ -6,7 +6,7 @@
 //! however many updates are applied. Hand-written because no maintained crate
 //! offers batched range updates plus stratified search over f64 priorities.
 
-use crate::error::{invalid, try_vec, Error, Result};
+use crate::error::{invalid, try_collect, try_vec, Error, Result};
 use rand::Rng;
 use rand_pcg::Pcg64;
 
@@ -165,7 +165,7 @@ impl SumTree {
                 "prefix sum {u} is outside [0, total = {total})"
             )));
         }
-        Ok(self.descend_many(prefix_sums.to_vec()))
+        self.descend_many(try_collect(prefix_sums.iter().copied(), "prefix sums")?)
     }
 
     /// Stratified proportional sampling: one uniform draw in each of
@@ -183,16 +183,16 @@ impl SumTree {
         for (j, u) in us.iter_mut().enumerate() {
             *u = (j as f64 + rng.random::<f64>()) * segment;
         }
-        let leaves = self.descend_many(us);
-        let priorities = leaves.iter().map(|&i| self.sums[self.base + i]).collect();
+        let leaves = self.descend_many(us)?;
+        let priorities = try_collect(leaves.iter().map(|&i| self.sums[self.base + i]), "sample batch")?;
         Ok((leaves, priorities))
     }
 
     /// `descend` for many prefix sums at once, one tree level at a time: the
     /// walks are independent, so their cache misses overlap instead of
     /// queueing one behind another (about 30 % faster at capacity 1e6).
-    fn descend_many(&self, mut us: Vec<f64>) -> Vec<usize> {
-        let mut nodes = vec![1usize; us.len()];
+    fn descend_many(&self, mut us: Vec<f64>) -> Result<Vec<usize>> {
+        let mut nodes = try_vec(us.len(), 1usize, "tree walks")?;
         let mut level_width = 1;
         while level_width < self.base {
             for (node, u) in nodes.iter_mut().zip(us.iter_mut()) {
@@ -200,7 +200,10 @@ impl SumTree {
             }
             level_width *= 2;
         }
-        nodes.iter().map(|n| n - self.base).collect()
+        for node in nodes.iter_mut() {
+            *node -= self.base;
+        }
+        Ok(nodes)
     }
 
     /// Walks from the root to a leaf. Rounding can leave `u` at or past the

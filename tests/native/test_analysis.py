@@ -119,6 +119,18 @@ def test_invariant_mode_of_a_complex_pair():
     np.testing.assert_allclose(res["removed"], np.diag([0.0, 0.0, 0.2]), atol=1e-12)
 
 
+def test_invariant_mode_of_a_pair_just_off_the_real_axis():
+    a = np.array([[1.0, 1e-13], [-1e-13, 1.0]])  # normal, eigenvalues 1 +- 1e-13 i
+    res = _native.invariant_mode(a)
+    assert res["partner"] is not None
+    np.testing.assert_allclose(res["only"], a, atol=1e-12)
+    np.testing.assert_allclose(res["removed"], 0.0, atol=1e-12)
+
+
+def test_subnormal_matrices_have_eigenvalues():
+    np.testing.assert_allclose(sort_complex(_native.eigvals(np.diag([1e-310, 2e-310]))), [1e-310, 2e-310], rtol=1e-12)
+
+
 @pytest.mark.parametrize(
     "call, error",
     [

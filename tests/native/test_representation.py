@@ -244,3 +244,19 @@ def test_concurrent_use_of_one_array_raises_instead_of_panicking():
         t.join()
     assert errors, "the threads never collided, so the race was not exercised"
     assert all("cannot be read" in str(e) for e in errors)
+
+
+def test_apply_into_refuses_an_out_that_overlaps_x():
+    rep = Representation.signed_perm(np.array([1, 0]), np.array([1.0, 1.0]))
+    buffer = bytearray(32)
+    x = np.frombuffer(buffer, dtype=np.float64).reshape(2, 2)
+    out = np.frombuffer(buffer, dtype=np.float64).reshape(2, 2)  # another view of the same memory
+    with pytest.raises(ValueError, match="overlap"):
+        rep.apply_into(x, out)
+
+
+def test_apply_returns_a_plain_array_for_a_masked_one():
+    rep = Representation.signed_perm(np.array([1, 0]), np.array([1.0, 1.0]))
+    got = rep.apply(np.ma.array([[1.0, 2.0]], mask=[[True, False]]))
+    assert type(got) is np.ndarray
+    np.testing.assert_array_equal(got, [[2.0, 1.0]])

@@ -185,6 +185,7 @@ def test_a_restored_buffer_continues_exactly_like_the_original():
         (lambda d: d.update(states=d["states"].astype(np.float64)), TypeError),
         (lambda d: d.update(format=99), ValueError),
         (lambda d: d.update(priorities=np.where(d["valid"], d["priorities"], 5.0)), ValueError),
+        (lambda d: d.update(priorities=np.where(d["valid"], 0.0, d["priorities"])), ValueError),
     ],
 )
 def test_corrupt_state_dict_raises(corrupt, error):
@@ -194,6 +195,23 @@ def test_corrupt_state_dict_raises(corrupt, error):
     corrupt(state)
     with pytest.raises(error):
         SequenceReplay.from_state_dict(state)
+
+
+def test_bool_arrays_with_other_bytes_than_0_and_1_read_as_true():
+    """numpy lets a bool array hold any byte; the flags must read as True, and
+    the buffer must survive its own checkpoint."""
+    plain = SequenceReplay(capacity=40, num_envs=4, state_dim=3, action_dim=1, horizon=2)
+    odd = SequenceReplay(capacity=40, num_envs=4, state_dim=3, action_dim=1, horizon=2)
+    envs = LabelledEnvs(4)
+    for _ in range(8):
+        s, act, st = envs.step()
+        plain.add(s, act, st)
+        odd.add(s, act, (st.astype(np.uint8) * np.uint8(2)).view(bool))  # True stored as byte 2
+    for key, value in plain.state_dict().items():
+        np.testing.assert_array_equal(value, odd.state_dict()[key])
+    state = odd.state_dict()
+    state["valid"] = (state["valid"].astype(np.uint8) * np.uint8(255)).view(bool)
+    assert len(SequenceReplay.from_state_dict(state)) == len(odd)
 
 
 def test_non_contiguous_input_is_accepted():

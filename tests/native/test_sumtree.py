@@ -126,3 +126,26 @@ def test_an_overflowing_total_is_refused_and_nothing_changes():
         tree.update(np.arange(2), np.array([1.7e308, 1.7e308]))
     np.testing.assert_array_equal(tree.leaves(), [0, 0, 0, 0, 9.0])
     assert tree.total() == 9.0 and tree.max() == 9.0
+
+
+def test_a_batch_too_large_for_memory_is_an_error_not_an_abort():
+    """Under an address-space limit, a huge sample must raise, not abort the interpreter."""
+    import subprocess
+    import sys
+
+    code = """
+import resource, numpy as np
+resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+from skoop._native import SumTree, SequenceReplay
+tree = SumTree(8)
+tree.update(np.arange(8, dtype=np.int64), np.ones(8))
+huge_view = np.broadcast_to(0.5, (2**28,))  # 2 GiB of float64 once copied, 8 bytes now
+for call in (lambda: tree.sample(2**28, 0), lambda: tree.find(huge_view)):
+    try:
+        call()
+    except (MemoryError, ValueError) as e:
+        print("refused:", type(e).__name__)
+"""
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.count("refused:") == 2, run.stdout

@@ -3,7 +3,7 @@
 
 use numpy::prelude::*;
 use numpy::{Element, PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArray};
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::exceptions::{PyMemoryError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use std::borrow::Cow;
 
@@ -17,6 +17,19 @@ pub fn typed<'py, T: Element>(
         return read(a, name);
     }
     Err(wrong_type(obj, name, dtype))
+}
+
+/// A bool array's values and shape. Read through a uint8 view: numpy lets a
+/// bool array hold any byte (`np.array([2], np.uint8).view(bool)`), and a Rust
+/// bool that is neither 0 nor 1 is undefined behaviour.
+pub fn bools(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<bool>, Vec<usize>)> {
+    if obj.cast::<PyArrayDyn<bool>>().is_err() {
+        return Err(wrong_type(obj, name, "bool"));
+    }
+    let bytes = obj.call_method1("view", ("uint8",))?;
+    let a = bytes.cast::<PyArrayDyn<u8>>().map_err(|_| wrong_type(obj, name, "bool"))?;
+    let a = read(a, name)?;
+    Ok((contiguous(&a).iter().map(|&b| b != 0).collect(), a.shape().to_vec()))
 }
 
 /// A read borrow, refused (not a panic) while another thread writes the array.
@@ -43,13 +56,23 @@ fn wrong_type(obj: &Bound<'_, PyAny>, name: &str, dtype: &str) -> PyErr {
 pub fn floats_f64(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<(Vec<f64>, Vec<usize>)> {
     if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
         let a = read(a, name)?;
-        return Ok((contiguous(&a).into_owned(), a.shape().to_vec()));
+        return Ok((copy_f64(&a, name)?, a.shape().to_vec()));
     }
     if let Ok(a) = obj.cast::<PyArrayDyn<f32>>() {
         let a = read(a, name)?;
-        return Ok((contiguous(&a).iter().map(|&v| v as f64).collect(), a.shape().to_vec()));
+        return Ok((copy_f64(&a, name)?, a.shape().to_vec()));
     }
     Err(wrong_type(obj, name, "float64 (or float32)"))
+}
+
+/// The values in C order as f64, or a MemoryError (not an abort) when they
+/// do not fit: a zero-stride view can present billions of elements.
+fn copy_f64<T: Element + Copy + Into<f64>>(a: &PyReadonlyArrayDyn<'_, T>, name: &str) -> PyResult<Vec<f64>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(a.len())
+        .map_err(|_| PyMemoryError::new_err(format!("{name}: cannot allocate {} float64 values", a.len())))?;
+    v.extend(a.as_array().iter().map(|&x| x.into()));
+    Ok(v)
 }
 
 /// The array's values in C order, borrowed when the array is C-contiguous.

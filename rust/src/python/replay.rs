@@ -1,4 +1,4 @@
-use super::convert::{check_shape, contiguous, count, floats_f64, parse_seed, typed};
+use super::convert::{bools, check_shape, contiguous, count, floats_f64, parse_seed, typed};
 use crate::replay::{ReplayConfig, ReplayState, SequenceReplay};
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::prelude::*;
@@ -59,9 +59,9 @@ impl PySequenceReplay {
         check_shape("states", s.shape(), &[Some(c.num_envs), Some(c.state_dim)])?;
         let a = typed::<f32>(actions, "actions", "float32")?;
         check_shape("actions", a.shape(), &[Some(c.num_envs), Some(c.action_dim)])?;
-        let e = typed::<bool>(episode_starts, "episode_starts", "bool")?;
-        check_shape("episode_starts", e.shape(), &[Some(c.num_envs)])?;
-        let (s, a, e) = (contiguous(&s), contiguous(&a), contiguous(&e));
+        let (e, e_shape) = bools(episode_starts, "episode_starts")?;
+        check_shape("episode_starts", &e_shape, &[Some(c.num_envs)])?;
+        let (s, a) = (contiguous(&s), contiguous(&a));
         let buf = &mut self.buf;
         py.detach(|| buf.add(&s, &a, &e))?;
         Ok(())
@@ -196,10 +196,10 @@ impl PySequenceReplay {
             steps_added: item(state, "steps_added")?.extract()?,
             states: flat::<f32>(state, "states", "float32", &[s, n, config.state_dim])?,
             actions: flat::<f32>(state, "actions", "float32", &[s, n, config.action_dim])?,
-            episode_starts: flat::<bool>(state, "episode_starts", "bool", &[s, n])?,
+            episode_starts: flat_bools(state, "episode_starts", &[s, n])?,
             steps_in_episode: flat::<u64>(state, "steps_in_episode", "uint64", &[n])?,
             priorities: flat::<f64>(state, "priorities", "float64", &[s * n])?,
-            valid: flat::<bool>(state, "valid", "bool", &[s * n])?,
+            valid: flat_bools(state, "valid", &[s * n])?,
         };
         Ok(Self { buf: SequenceReplay::from_state(st)? })
     }
@@ -233,6 +233,14 @@ fn flat<T: Element + Clone>(d: &Bound<'_, PyDict>, key: &str, dtype: &str, shape
     let expected: Vec<Option<usize>> = shape.iter().map(|&v| Some(v)).collect();
     check_shape(&name, a.shape(), &expected)?;
     Ok(contiguous(&a).into_owned())
+}
+
+fn flat_bools(d: &Bound<'_, PyDict>, key: &str, shape: &[usize]) -> PyResult<Vec<bool>> {
+    let name = format!("replay state '{key}'");
+    let (values, got) = bools(&item(d, key)?, &name)?;
+    let expected: Vec<Option<usize>> = shape.iter().map(|&v| Some(v)).collect();
+    check_shape(&name, &got, &expected)?;
+    Ok(values)
 }
 
 fn shape_bug(e: impl std::fmt::Display) -> PyErr {

@@ -146,15 +146,16 @@ impl PyRepresentation {
     ) -> PyResult<Bound<'py, PyArrayDyn<T>>> {
         let xr = read(x, "x")?;
         self.check_last_dim("x", xr.shape())?;
-        // numpy.empty_like rather than a Vec: numpy asks for huge pages on
-        // large arrays, which halves the cost of first touching a fresh
-        // output, and a failed allocation comes back as MemoryError.
+        // numpy.empty rather than a Vec: numpy asks for huge pages on large
+        // arrays, which halves the cost of first touching a fresh output, and
+        // a failed allocation comes back as MemoryError. (Not empty_like: a
+        // subclass such as a masked array would keep x's mask.)
         let kwargs = PyDict::new(py);
-        kwargs.set_item("order", "C")?;
+        kwargs.set_item("dtype", x.dtype())?;
         let out = py
             .import("numpy")?
-            .getattr("empty_like")?
-            .call((x,), Some(&kwargs))?
+            .getattr("empty")?
+            .call((xr.shape().to_vec(),), Some(&kwargs))?
             .cast_into::<PyArrayDyn<T>>()?;
         let mut ow = out
             .try_readwrite()
@@ -173,8 +174,10 @@ impl PyRepresentation {
         x: &Bound<'_, PyArrayDyn<T>>,
         out: &Bound<'_, PyArrayDyn<T>>,
     ) -> PyResult<()> {
-        if x.is(out) {
-            return Err(PyValueError::new_err("out must not be the same array as x"));
+        // numpy's bounds check, which also sees two views of one buffer
+        // (`x.is(out)` and the borrow tracker do not)
+        if py.import("numpy")?.getattr("may_share_memory")?.call1((x, out))?.is_truthy()? {
+            return Err(PyValueError::new_err("out must not overlap x"));
         }
         let xr = read(x, "x")?;
         self.check_last_dim("x", xr.shape())?;

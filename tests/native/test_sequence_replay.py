@@ -197,16 +197,21 @@ def test_corrupt_state_dict_raises(corrupt, error):
         SequenceReplay.from_state_dict(state)
 
 
+def twin_buffers(changed, steps=8):
+    """Two buffers fed the same 4 envs, the second through `changed(states, actions, starts)`."""
+    a, b = (SequenceReplay(capacity=40, num_envs=4, state_dim=3, action_dim=1, horizon=2) for _ in range(2))
+    envs = LabelledEnvs(4)
+    for _ in range(steps):
+        s, act, st = envs.step()
+        a.add(s, act, st)
+        b.add(*changed(s, act, st))
+    return a, b
+
+
 def test_bool_arrays_with_other_bytes_than_0_and_1_read_as_true():
     """numpy lets a bool array hold any byte; the flags must read as True, and
     the buffer must survive its own checkpoint."""
-    plain = SequenceReplay(capacity=40, num_envs=4, state_dim=3, action_dim=1, horizon=2)
-    odd = SequenceReplay(capacity=40, num_envs=4, state_dim=3, action_dim=1, horizon=2)
-    envs = LabelledEnvs(4)
-    for _ in range(8):
-        s, act, st = envs.step()
-        plain.add(s, act, st)
-        odd.add(s, act, (st.astype(np.uint8) * np.uint8(2)).view(bool))  # True stored as byte 2
+    plain, odd = twin_buffers(lambda s, a, st: (s, a, (st.astype(np.uint8) * np.uint8(2)).view(bool)))  # True as byte 2
     for key, value in plain.state_dict().items():
         np.testing.assert_array_equal(value, odd.state_dict()[key])
     state = odd.state_dict()
@@ -215,13 +220,7 @@ def test_bool_arrays_with_other_bytes_than_0_and_1_read_as_true():
 
 
 def test_non_contiguous_input_is_accepted():
-    a = SequenceReplay(capacity=40, num_envs=4, state_dim=3, action_dim=1, horizon=2)
-    b = SequenceReplay(capacity=40, num_envs=4, state_dim=3, action_dim=1, horizon=2)
-    envs = LabelledEnvs(4)
-    for _ in range(8):
-        s, act, st = envs.step()
-        a.add(s, act, st)
-        b.add(np.asfortranarray(s), np.asfortranarray(act), st)
+    a, b = twin_buffers(lambda s, act, st: (np.asfortranarray(s), np.asfortranarray(act), st))
     np.testing.assert_array_equal(a.sample(32, 0.4, 0)["states"], b.sample(32, 0.4, 0)["states"])
 
 

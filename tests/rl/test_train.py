@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from skoop.rl.config import VARIANTS, apply_overrides, default_config
-from skoop.rl.runner import rsl_rl_config
+from skoop.rl.runner import SkoopRunner, rsl_rl_config
 from skoop.rl.train import EXIT_DIVERGED, EXIT_INTERRUPTED, build, latest_checkpoint, load_config, train
 
 from ..processes import ignore_sigint
@@ -246,6 +246,7 @@ def test_exported_onnx_matches_the_torch_policy(algo, tmp_path):
     cfg.iterations = 1
     train(cfg)
     onnx_path, json_path = export(tmp_path)
+    assert sorted(p.name for p in onnx_path.parent.iterdir()) == ["policy.json", "policy.onnx"], "one self-contained graph"
     actor, task, _ = load_actor(tmp_path)
     x = torch.randn(5, task.policy_layout.dim)
     from tensordict import TensorDict
@@ -330,6 +331,51 @@ def test_the_background_koopman_update_trains_exactly_as_the_serial_one(tmp_path
         assert (getattr(runner.alg, "_worker", None) is not None) == (background == "true"), "where the update ran"
         states.append(runner.alg.save())
     assert_same(states[0], states[1])
+
+
+@pytest.mark.parametrize("resumed", [False, True])
+def test_an_interrupt_inside_an_update_checkpoints_the_last_finished_iteration(tmp_path, monkeypatch, resumed):
+    """Ctrl-C after the first optimizer step of an update: its half-applied
+    update is dropped, the checkpoint is the learner after the iteration
+    before (also when that one is the checkpoint the run resumed from)."""
+    from rsl_rl.algorithms import PPO
+
+    after = {}
+    remember = SkoopRunner._remember_good_state
+    monkeypatch.setattr(SkoopRunner, "_remember_good_state", lambda r, it, *a: (remember(r, it, *a), after.update({it: copy.deepcopy(r.alg.save())})))
+    if resumed:  # a run stopped after two iterations, resumed, and interrupted in its first update
+        cfg = tiny(run_dir=tmp_path)
+        cfg.iterations = 2
+        assert train(cfg) == 0
+        after[1] = torch.load(tmp_path / "model_1.pt", weights_only=False)["alg"]
+    real_update, calls = PPO.update, {"n": 0}
+
+    def update_then_interrupt(self):
+        calls["n"] += 1
+        if calls["n"] < (1 if resumed else 3):
+            return real_update(self)
+        step = self.optimizer.step
+
+        def step_then_interrupt(*args, **kwargs):
+            step(*args, **kwargs)
+            raise KeyboardInterrupt
+
+        self.optimizer.step = step_then_interrupt
+        try:
+            return real_update(self)
+        finally:
+            del self.optimizer.step
+
+    monkeypatch.setattr(PPO, "update", update_then_interrupt)
+    cfg = tiny(run_dir=tmp_path)
+    cfg.iterations = 10
+    assert train(cfg, resume=tmp_path if resumed else None) == EXIT_INTERRUPTED
+    saved = torch.load(latest_checkpoint(tmp_path), weights_only=False)
+    assert saved["iter"] == 1 and latest_checkpoint(tmp_path).name == "model_1.pt"
+    for key in ("actor_state_dict", "critic_state_dict", "optimizer_state_dict"):
+        assert_same(saved["alg"][key], after[1][key], key)
+    assert_same(saved["alg"]["koopman"]["model"], after[1]["koopman"]["model"], "koopman")
+    assert saved["alg"]["koopman"]["replay"] is not None, "the replay as it is now"
 
 
 def test_an_interrupted_update_waits_for_the_koopman_thread(tmp_path, monkeypatch):

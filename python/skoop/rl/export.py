@@ -57,6 +57,7 @@ def export(run_dir: Path, out_dir: Path | None = None) -> tuple[Path, Path]:
         torch.onnx.export(
             module, inputs, str(onnx_path), input_names=module.input_names, output_names=module.output_names,
             dynamic_shapes=tuple({0: torch.export.Dim("batch")} for _ in inputs), opset_version=18,
+            external_data=False,  # one self-contained file to deploy, weights inside
         )
     cfg = info["cfg"]
     robot = task.robot

@@ -77,6 +77,7 @@ class SkoopPPO(PPO):
     """PPO plus an online Koopman autoencoder whose latent feeds the critic."""
 
     koopman: KoopmanTrainer | None
+    mid_update: bool = False  # inside update(): an interrupt now leaves part of its minibatches applied
 
     @classmethod
     def construct_algorithm(cls, obs: TensorDict, env: Any, cfg: dict, device: str) -> SkoopPPO:
@@ -144,6 +145,7 @@ class SkoopPPO(PPO):
     # --- learning
 
     def update(self) -> tuple[dict[str, float], dict[str, float]]:
+        self.mid_update = True
         try:
             if self.koopman is None:
                 loss_dict, stats_dict = super().update()
@@ -168,6 +170,7 @@ class SkoopPPO(PPO):
         if bad:
             raise FloatingPointError(f"training diverged at iteration {self.iteration}: non-finite {', '.join(bad[:5])}")
         self.iteration += 1
+        self.mid_update = False
         return loss_dict, stats_dict
 
     def _update_with_koopman(self) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:

@@ -235,6 +235,7 @@ class SkoopRunner(OnPolicyRunner):
         state = read_checkpoint(Path(path), map_location or self.device)
         self.alg.load(state["alg"], load_cfg, strict)
         self.current_learning_iteration = state["iter"]
+        self.last_good = {"iter": state["iter"], "alg": copy.deepcopy(self.alg.save(include_replay=False))}
         self.task.load_training_state(state["task"])
         # RNG states are CPU byte tensors whatever map_location moved them to
         torch.set_rng_state(state["rng"]["torch"].cpu())
@@ -244,6 +245,19 @@ class SkoopRunner(OnPolicyRunner):
             torch.cuda.set_rng_state(cuda_rng.cpu(), self._cuda_device())
         self.task.rng.bit_generator.state = state["rng"]["numpy_task"]
         return {}
+
+    def save_interrupted(self, path: Path) -> None:
+        """The checkpoint at a Ctrl-C. Inside an update, part of its minibatches
+        are applied: then the learner of the last finished iteration (kept for
+        a divergence) goes in, with the Koopman replay as it is now."""
+        if not self.alg.mid_update or self.last_good is None:
+            self.save(str(path))
+            return
+        alg = dict(self.last_good["alg"])
+        if alg.get("koopman") is not None and self.alg.koopman.cfg.save_replay:
+            alg["koopman"] = {**alg["koopman"], "replay": self.alg.koopman.replay.state_dict()}
+        atomic_save(self.checkpoint(alg, self.last_good["iter"]), path)
+        atomic_save({"file": path.name, "iter": self.last_good["iter"]}, path.parent / "latest.pt")
 
     def save_last_good(self, path: Path) -> bool:
         """Write the last finite learner state (from the iteration before a divergence)."""

@@ -180,7 +180,7 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
     except KeyboardInterrupt:
         it = runner.current_learning_iteration
         if it is not None:
-            runner.save(str(run_dir / f"model_{it}.pt"))
+            runner.save_interrupted(run_dir / f"model_{it}.pt")
             print(f"\n[skoop] interrupted: checkpoint of iteration {it + 1} in {run_dir}; resume with skoop train --resume {run_dir}", file=sys.stderr)
         else:
             print("\n[skoop] interrupted before the first iteration finished: nothing saved", file=sys.stderr)

@@ -186,38 +186,46 @@ def test_corrupt_and_missing_checkpoints_give_clear_errors(tmp_path):
         load_config(tmp_path / "elsewhere")
 
 
-@pytest.mark.parametrize("where", ["last minibatch", "first minibatch"])
-def test_a_diverging_run_stops_with_the_last_good_state(tmp_path, monkeypatch, where):
-    """NaN weights and std from the third iteration's last optimizer step, or
-    from its first, which the next minibatch's sampling then meets."""
+def after_optimizer_steps(monkeypatch, update, hook):
+    """In the `update`-th PPO update of the run, call hook(alg, k) after its
+    k-th optimizer step (k from 1)."""
     from rsl_rl.algorithms import PPO
 
-    real = PPO.update
-    calls = {"n": 0}
+    real, calls = PPO.update, {"n": 0}
 
-    def update_and_diverge(self):
+    def update_with_hook(self):
         calls["n"] += 1
-        if calls["n"] != 3:
+        if calls["n"] != update:
             return real(self)
-        step = self.optimizer.step
-        steps = {"n": 0}
+        step, steps = self.optimizer.step, {"n": 0}
 
-        def step_to_nan(*args, **kwargs):
+        def hooked_step(*args, **kwargs):
             out = step(*args, **kwargs)
             steps["n"] += 1
-            if steps["n"] == (1 if where == "first minibatch" else 2):  # TINY: 2 minibatches
-                with torch.no_grad():
-                    self.actor.mlp[0].weight.fill_(float("nan"))
-                    self.actor.distribution.std_param.fill_(float("nan"))
+            hook(self, steps["n"])
             return out
 
-        self.optimizer.step = step_to_nan
+        self.optimizer.step = hooked_step
         try:
             return real(self)
         finally:
             del self.optimizer.step
 
-    monkeypatch.setattr(PPO, "update", update_and_diverge)
+    monkeypatch.setattr(PPO, "update", update_with_hook)
+
+
+@pytest.mark.parametrize("where", ["last minibatch", "first minibatch"])
+def test_a_diverging_run_stops_with_the_last_good_state(tmp_path, monkeypatch, where):
+    """NaN weights and std from the third iteration's last optimizer step, or
+    from its first, which the next minibatch's sampling then meets."""
+
+    def to_nan(alg, step):
+        if step == (1 if where == "first minibatch" else 2):  # TINY: 2 minibatches
+            with torch.no_grad():
+                alg.actor.mlp[0].weight.fill_(float("nan"))
+                alg.actor.distribution.std_param.fill_(float("nan"))
+
+    after_optimizer_steps(monkeypatch, 3, to_nan)
     cfg = tiny("stand-dance", "ppo", run_dir=tmp_path)
     cfg.iterations = 10
     assert train(cfg) == EXIT_DIVERGED
@@ -338,8 +346,6 @@ def test_an_interrupt_inside_an_update_checkpoints_the_last_finished_iteration(t
     """Ctrl-C after the first optimizer step of an update: its half-applied
     update is dropped, the checkpoint is the learner after the iteration
     before (also when that one is the checkpoint the run resumed from)."""
-    from rsl_rl.algorithms import PPO
-
     after = {}
     remember = SkoopRunner._remember_good_state
     monkeypatch.setattr(SkoopRunner, "_remember_good_state", lambda r, it, *a: (remember(r, it, *a), after.update({it: copy.deepcopy(r.alg.save())})))
@@ -348,25 +354,11 @@ def test_an_interrupt_inside_an_update_checkpoints_the_last_finished_iteration(t
         cfg.iterations = 2
         assert train(cfg) == 0
         after[1] = torch.load(tmp_path / "model_1.pt", weights_only=False)["alg"]
-    real_update, calls = PPO.update, {"n": 0}
 
-    def update_then_interrupt(self):
-        calls["n"] += 1
-        if calls["n"] < (1 if resumed else 3):
-            return real_update(self)
-        step = self.optimizer.step
+    def interrupt(alg, step):
+        raise KeyboardInterrupt
 
-        def step_then_interrupt(*args, **kwargs):
-            step(*args, **kwargs)
-            raise KeyboardInterrupt
-
-        self.optimizer.step = step_then_interrupt
-        try:
-            return real_update(self)
-        finally:
-            del self.optimizer.step
-
-    monkeypatch.setattr(PPO, "update", update_then_interrupt)
+    after_optimizer_steps(monkeypatch, 1 if resumed else 3, interrupt)
     cfg = tiny(run_dir=tmp_path)
     cfg.iterations = 10
     assert train(cfg, resume=tmp_path if resumed else None) == EXIT_INTERRUPTED

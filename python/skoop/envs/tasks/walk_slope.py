@@ -47,6 +47,8 @@ class TerrainConfig:
 class WalkSlopeConfig(StandDanceConfig):
     rewards: WalkSlopeRewards = field(default_factory=WalkSlopeRewards)
     commands: CommandConfig = field(
+        # no command curriculum: TASKS.md gives walk slope none, and the reference's
+        # +-0.2 steps would widen v_x to [-0.05, 0.5], backwards up a ramp
         default_factory=lambda: CommandConfig(v_x=(0.15, 0.3), heading_offset=(-0.1 * np.pi, 0.1 * np.pi), curriculum=False)
     )
     terrain: TerrainConfig = field(default_factory=TerrainConfig)

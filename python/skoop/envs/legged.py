@@ -289,7 +289,6 @@ class LeggedTask:
         self.contact_names = list(r.contact_bodies)
         self.contact_slices = [self.sim.sensor_slice(f"contact_{b}") for b in self.contact_names]
         self.foot_slices = {q: [self.sim.sensor_slice(f"{leg}_foot_{q}") for leg in r.legs] for q in ("pos", "linvel", "angvel")}
-        self.robot_geoms = np.array([g for g in range(m.ngeom) if m.geom_contype[g] == 2])
         self.base_id = m.body(r.base_body).id
         self.sit_height = self._standing_height(self.sit_q)
         # joint-space reflection for mirroring states and parameters

@@ -128,3 +128,20 @@ def test_a_run_stopped_before_its_first_checkpoint_starts_again_on_resume(tmp_pa
     assert cli.main(["train", "--resume", str(run)]) == 0
     assert "has no checkpoint yet: starting the run again" in capsys.readouterr().out
     assert (run / "latest.pt").is_file()
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["bench", "train", "--num-envs", "0"], "argument --num-envs: must be at least 1, got 0"),
+        (["bench", "train", "--iterations", "0"], "argument --iterations: must be at least 1, got 0"),
+        (["bench", "native", "--threads", "-1"], "argument --threads: must be at least 0, got -1"),
+        (["sweep", "--algos", "ppo", "--seeds", "0", "--jobs", "-2"], "argument --jobs: must be at least 0, got -2"),
+        (["train", "--seed", "-1"], "argument --seed: must be at least 0, got -1"),
+        (["analyze", "RUN", "--num-envs", "x"], "argument --num-envs: must be an integer, got 'x'"),
+    ],
+)
+def test_counts_on_the_command_line_are_checked(argv, message, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv)
+    assert e.value.code == 2 and message in capsys.readouterr().err

@@ -111,6 +111,21 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _at_least(minimum: int):
+    """An argparse type: an integer of at least `minimum` (a count: envs, episodes, ...)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        return value
+
+    return parse
+
+
 def _pair(text: str) -> tuple[int, int]:
     try:
         a, b = (int(v) for v in text.split(","))
@@ -210,10 +225,10 @@ def build_parser() -> argparse.ArgumentParser:
         " train: seconds per iteration of ppo, ppo-eqic, skoop",
     )
     p.add_argument("--quick", action="store_true", help="small sizes (seconds instead of a minute)")
-    p.add_argument("--threads", type=int, default=0, help="threads (native, env: default all cores; nn: torch threads, default 1)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--num-envs", type=int, dest="num_envs", help="native, env, train: the number of envs (train default 256)")
-    p.add_argument("--iterations", type=int, help="train: timed rounds (default 6)")
+    p.add_argument("--threads", type=_at_least(0), default=0, help="threads (native, env: default all cores; nn: torch threads, default 1)")
+    p.add_argument("--seed", type=_at_least(0), default=0)
+    p.add_argument("--num-envs", type=_at_least(1), dest="num_envs", help="native, env, train: the number of envs (train default 256)")
+    p.add_argument("--iterations", type=_at_least(1), help="train: timed rounds (default 6)")
     p.add_argument("--device", help="train: the policy's and learner's device, cpu or cuda (default cpu)")
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)
@@ -221,9 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train a variant on a task (small CPU defaults; configs/ for paper scale)")
     p.add_argument("--task", help="stand-dance (default), walk-slope or push-door")
     p.add_argument("--algo", help="ppo, ppo-eqic, skoop-nosym-nopred, skoop-nosym, skoop-nopred, skoop (default)")
-    p.add_argument("--num-envs", type=int, dest="num_envs", help="default 64")
-    p.add_argument("--iterations", type=int, help="total learning iterations of the run (also when resuming)")
-    p.add_argument("--seed", type=int)
+    p.add_argument("--num-envs", type=_at_least(1), dest="num_envs", help="default 64")
+    p.add_argument("--iterations", type=_at_least(1), help="total learning iterations of the run (also when resuming)")
+    p.add_argument("--seed", type=_at_least(0))
     p.add_argument("--device", help="cpu or cuda: the policy and learner; physics stays on CPU threads")
     p.add_argument("--run-dir", dest="run_dir", help="default: runs/<task>/<algo>/<time>")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its latest checkpoint (its config.yaml fixes task, algo, envs and seed)")
@@ -240,9 +255,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--side", default="both", choices=["right", "left", "both"], help="the training task (right door / right turn), its mirror, or both (default; gives the SI)")
     p.add_argument("--ood", action="store_true", help="initial roll, pitch and yaw each + U(+-15 deg)")
-    p.add_argument("--episodes", type=int, default=64, help="episodes per side (rounded up to a multiple of the envs)")
-    p.add_argument("--num-envs", type=int, default=32, dest="num_envs")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=_at_least(1), default=64, help="episodes per side (rounded up to a multiple of the envs)")
+    p.add_argument("--num-envs", type=_at_least(1), default=32, dest="num_envs")
+    p.add_argument("--seed", type=_at_least(0), default=0)
     p.add_argument("--gait-window", type=_pair, dest="gait_window", metavar="START,END", help="stand-dance steady-state window in steps (default: the reference's)")
     p.add_argument("--json", action="store_true", help="print the full result as JSON")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="settings of the evaluation env, e.g. env.episode_length_s=40")
@@ -250,28 +265,28 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("analyze", help="the Koopman model: spectrum, controllability, prediction errors, invariant-mode ablation")
     p.add_argument("run_dir", metavar="RUN_DIR")
-    p.add_argument("--episodes", type=int, default=16, help="episodes recorded per side")
-    p.add_argument("--num-envs", type=int, default=16, dest="num_envs")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=_at_least(1), default=16, help="episodes recorded per side")
+    p.add_argument("--num-envs", type=_at_least(1), default=16, dest="num_envs")
+    p.add_argument("--seed", type=_at_least(0), default=0)
     p.add_argument("--rtol", type=float, help="relative rank tolerance of C (default: numpy's rule)")
     p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("sim2sim", help="command-tracking robustness grid in the training and a different simulation")
     p.add_argument("run_dir", metavar="RUN_DIR")
-    p.add_argument("--num-envs", type=int, default=16, dest="num_envs")
+    p.add_argument("--num-envs", type=_at_least(1), default=16, dest="num_envs")
     p.add_argument("--seconds", type=float, default=40.0, help="episode length (the heading turns every 10 s)")
     p.add_argument("--simulations", type=_list(str), default=["training", "different"], help="training,different")
     p.add_argument("--conditions", type=_list(str), help="a subset of the grid, e.g. 'nominal,friction 0.4'")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_at_least(0), default=0)
     p.set_defaults(func=cmd_sim2sim)
 
     p = sub.add_parser("sweep", help="train variants x seeds as parallel processes (resumable)")
     p.add_argument("--task", required=True)
     p.add_argument("--algos", type=_list(str), required=True, help="comma-separated variants, e.g. ppo,ppo-eqic,skoop")
     p.add_argument("--seeds", type=_list(int), required=True, help="comma-separated seeds, e.g. 0,1,2")
-    p.add_argument("--iterations", type=int, default=100, help="total iterations of each run")
-    p.add_argument("--num-envs", type=int, dest="num_envs")
-    p.add_argument("--jobs", type=int, default=0, help="parallel runs (default: one per core)")
+    p.add_argument("--iterations", type=_at_least(1), default=100, help="total iterations of each run")
+    p.add_argument("--num-envs", type=_at_least(1), dest="num_envs")
+    p.add_argument("--jobs", type=_at_least(0), default=0, help="parallel runs (default: one per core)")
     p.add_argument("--out", help="sweep directory (default runs/sweep/<task>)")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="settings for every run")
     p.set_defaults(func=cmd_sweep)
@@ -286,18 +301,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--side", default="right", choices=["right", "left", "both"], help="both: the task and its mirror side by side")
     p.add_argument("--video", help="output .mp4 or .gif (default RUN_DIR/eval/play_<side>.mp4)")
     p.add_argument("--seconds", type=float, default=10.0)
-    p.add_argument("--width", type=int, default=640)
-    p.add_argument("--height", type=int, default=480)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--width", type=_at_least(16), default=640)
+    p.add_argument("--height", type=_at_least(16), default=480)
+    p.add_argument("--seed", type=_at_least(0), default=0)
     p.set_defaults(func=cmd_play)
 
     p = sub.add_parser("check-symmetry", help="check a task's declared mirror symmetry on the real simulation")
     p.add_argument("--task", required=True, help="task name, e.g. stand-dance")
     p.add_argument("--robot", default="cyberdog2")
-    p.add_argument("--pairs", type=int, default=8, help="mirrored env pairs")
-    p.add_argument("--steps", type=int, default=10)
+    p.add_argument("--pairs", type=_at_least(1), default=8, help="mirrored env pairs")
+    p.add_argument("--steps", type=_at_least(1), default=10)
     p.add_argument("--tol", type=float, default=1e-5, help="largest error accepted")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_at_least(0), default=0)
     p.set_defaults(func=cmd_check_symmetry)
     return parser
 

@@ -149,4 +149,11 @@ def test_bad_arguments_are_clear_errors(runs, tmp_path, capsys):
     assert "not a skoop run directory" in capsys.readouterr().err
     assert main(["eval", str(runs["stand-dance"][0]), "--episodes", "2", "--gait-window", "0,5"]) == 2
     assert "longer than the half-period lag" in capsys.readouterr().err
-    assert main(["eval", str(runs["push-door"]), "--episodes", "0"]) == 2
+    for flag in ("--episodes", "--num-envs"):
+        with pytest.raises(SystemExit):  # a usage error
+            main(["eval", str(runs["push-door"]), flag, "0"])
+        assert f"argument {flag}: must be at least 1, got 0" in capsys.readouterr().err
+    from skoop.eval.evaluate import evaluate
+
+    with pytest.raises(ValueError, match="--num-envs must be at least 1"):  # the same from Python
+        evaluate(runs["push-door"], num_envs=0)

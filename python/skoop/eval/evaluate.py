@@ -143,13 +143,15 @@ def evaluate(
     gait_window = GAIT_WINDOW if gait_window is None else gait_window
     if episodes < 1:
         raise ValueError(f"--episodes must be at least 1, got {episodes}")
+    if num_envs < 1:
+        raise ValueError(f"--num-envs must be at least 1, got {num_envs}")
     if not 0 <= gait_window[0] < gait_window[1]:
         raise ValueError(f"the gait window must be steps [start, end) with 0 <= start < end, got {gait_window}")
     run = run or load_run(run_dir)
     lag = metrics.half_period_steps(LeggedTask.gait_frequency, run.policy_dt)
     if run.cfg.task == "stand-dance" and gait_window[1] - gait_window[0] <= lag:
         raise ValueError(f"the gait window {gait_window} must be longer than the half-period lag of {lag} steps")
-    num_envs = max(1, min(num_envs, episodes))
+    num_envs = min(num_envs, episodes)
     per_env = math.ceil(episodes / num_envs)
     result: dict = {
         **run.identity(), "ood": ood,

@@ -70,6 +70,10 @@ def sim2sim(
     run: LoadedRun | None = None,
 ) -> dict:
     """The tracking-MSE grid; writes RUN_DIR/eval/sim2sim.json."""
+    if num_envs < 1:
+        raise ValueError(f"--num-envs must be at least 1, got {num_envs}")
+    if not seconds > 0:
+        raise ValueError(f"--seconds must be positive, got {seconds}")
     run = run or load_run(run_dir)
     if run.cfg.task not in COMMANDS:
         raise ValueError(f"sim2sim measures command tracking, which {run.cfg.task} has none of: use stand-dance or walk-slope")

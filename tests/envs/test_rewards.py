@@ -9,10 +9,11 @@ from skoop.envs import rewards
 
 
 def feet_task(foot_pos, first_foot_pos, episode_step, ground=0.0):
+    foot_pos = np.array([foot_pos], dtype=float)
     return SimpleNamespace(
         front_ids=np.array([0, 1]), rear_ids=np.array([2, 3]),  # FL, FR, RL, RR
-        foot_pos=np.array([foot_pos], dtype=float), first_foot_pos=np.array([first_foot_pos], dtype=float),
-        terrain_height=lambda xy: np.full(xy.shape[:-1], ground),
+        foot_pos=foot_pos, first_foot_pos=np.array([first_foot_pos], dtype=float),
+        foot_height=foot_pos[..., 2] - ground,  # flat ground at height `ground`, as LeggedTask._refresh has it
         episode_step=np.array([episode_step]), cfg=SimpleNamespace(allow_contact_steps=30),
     )
 

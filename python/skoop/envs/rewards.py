@@ -144,9 +144,9 @@ def foot_shift(t: LeggedTask) -> np.ndarray:
     ground under them, plus the front feet's mean backward-and-sideways drift
     (the length of the two together)."""
     rear, front = t.rear_ids, t.front_ids
-    target = t.first_foot_pos[:, rear].copy()
-    target[..., 2] = 0.02 + t.terrain_height(t.foot_pos[:, rear, :2])
-    rear_shift = np.linalg.norm(t.foot_pos[:, rear] - target, axis=2).mean(axis=1)
+    offset = t.foot_pos[:, rear] - t.first_foot_pos[:, rear]
+    offset[..., 2] = t.foot_height[:, rear] - 0.02  # height above the ground under the foot
+    rear_shift = np.linalg.norm(offset, axis=2).mean(axis=1)
     back = np.clip(t.first_foot_pos[:, front, 0] - t.foot_pos[:, front, 0], 0.0, None)
     side = np.abs(t.foot_pos[:, front, 1] - t.first_foot_pos[:, front, 1])
     front_shift = np.hypot(back, side).mean(axis=1)

@@ -12,10 +12,11 @@ recomputed once with the autoencoder as it stands (the one the rollout used,
 with the normaliser's latest statistics). PPO's minibatches read it; the
 autoencoder does not change for them, so this equals recomputing it in every
 minibatch, and the critic's inputs come from the same autoencoder as those
-that gave the stored values. Then the Koopman trainer takes its K minibatches, from its own replay
-with its own optimiser. Neither step reads what the other writes, so by
-default the Koopman minibatches run on a second thread while PPO updates;
-``koopman.background_update=false`` runs them after it, with the same result.
+that gave the stored values. Then the Koopman trainer takes its K
+minibatches, from its own replay with its own optimiser. Neither step reads
+what the other writes, so by default the Koopman minibatches run on a second
+thread while PPO updates; ``koopman.background_update=false`` runs them after
+it, with the same result.
 """
 
 from __future__ import annotations

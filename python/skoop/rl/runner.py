@@ -228,9 +228,13 @@ class SkoopRunner(OnPolicyRunner):
         return torch.cuda.get_rng_state(self._cuda_device()) if self._uses_cuda() else None
 
     def save(self, path: str, infos: dict | None = None) -> None:
-        path = Path(path)
-        atomic_save(self.checkpoint(), path)
-        atomic_save({"file": path.name, "iter": self.current_learning_iteration}, path.parent / "latest.pt")
+        self._save_as_latest(self.checkpoint(), Path(path))
+
+    @staticmethod
+    def _save_as_latest(state: dict, path: Path) -> None:
+        """A checkpoint, then latest.pt naming it."""
+        atomic_save(state, path)
+        atomic_save({"file": path.name, "iter": state["iter"]}, path.parent / "latest.pt")
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None) -> dict:
         state = read_checkpoint(Path(path), map_location or self.device)
@@ -257,8 +261,7 @@ class SkoopRunner(OnPolicyRunner):
         alg = dict(self.last_good["alg"])
         if alg.get("koopman") is not None and self.alg.koopman.cfg.save_replay:
             alg["koopman"] = {**alg["koopman"], "replay": self.alg.koopman.replay.state_dict()}
-        atomic_save(self.checkpoint(alg, self.last_good["iter"]), path)
-        atomic_save({"file": path.name, "iter": self.last_good["iter"]}, path.parent / "latest.pt")
+        self._save_as_latest(self.checkpoint(alg, self.last_good["iter"]), path)
 
     def save_last_good(self, path: Path) -> bool:
         """Write the last finite learner state (from the iteration before a divergence)."""

@@ -65,6 +65,63 @@ def test_a_coordinate_that_never_varies_is_only_centred():
     torch.testing.assert_close(norm(torch.tensor([[0.0, 1.0, 3.0]], dtype=torch.float64)), torch.tensor([[-1.0, 1.0, 0.0]], dtype=torch.float64))
 
 
+def test_staged_batches_join_the_statistics_at_commit():
+    rng = np.random.default_rng(4)
+    norm = RunningNormalizer(4, REP)
+    first = rng.normal(1.0, 2.0, (50, 4))
+    norm.update(first)
+    before = norm.statistics()
+    staged = [rng.normal(-3.0, 0.5, (n, 4)) for n in (1, 9, 30)]
+    for batch in staged:
+        norm.stage(batch)
+    for now, then in zip(norm.statistics(), before):
+        torch.testing.assert_close(now, then)
+    assert norm.staged_count == 40
+    # staged data survives a checkpoint
+    copy = RunningNormalizer(4, REP)
+    copy.load_state_dict(norm.state_dict())
+    assert copy.staged_count == 40
+    for n in (norm, copy):
+        n.commit()
+    every = RunningNormalizer(4, REP)
+    every.update(np.concatenate([first, *staged]))
+    for n in (norm, copy):
+        for got, want in zip(n.statistics(), every.statistics()):
+            torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
+        assert n.staged_count == 0
+    norm.commit()  # nothing staged: no change
+    for got, want in zip(norm.statistics(), every.statistics()):
+        torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
+
+
+def test_statistics_never_branch_on_the_buffers_values():
+    """On a GPU such a branch waits for the device at every critic call; on
+    the meta device (shapes without values) it raises."""
+    norm = RunningNormalizer(4, REP)
+    norm.update(np.random.default_rng(6).standard_normal((10, 4)))
+    mean, std = norm.to("meta").statistics()
+    assert mean.device.type == "meta" and std.shape == (4,)
+
+
+def test_staging_takes_tensors_too():
+    x = np.random.default_rng(7).standard_normal((20, 4))
+    a, b = RunningNormalizer(4), RunningNormalizer(4)
+    a.update(x)
+    b.update(torch.as_tensor(x, dtype=torch.float32))
+    for got, want in zip(b.statistics(), a.statistics()):
+        torch.testing.assert_close(got, want, rtol=1e-6, atol=1e-7)
+
+
+def test_a_state_saved_before_staging_existed_loads():
+    norm = RunningNormalizer(2)
+    norm.update(np.array([[1.0, 2.0], [3.0, 5.0]]))
+    old = {k: v for k, v in norm.state_dict().items() if k != "_extra_state"}
+    loaded = RunningNormalizer(2)
+    loaded.load_state_dict(old)
+    torch.testing.assert_close(loaded.statistics(), norm.statistics())
+    assert loaded.staged_count == 0
+
+
 def test_bad_input_raises():
     with pytest.raises(ValueError, match="NaN"):
         RunningNormalizer(2).update(np.array([[np.nan, 0.0]]))

@@ -99,6 +99,23 @@ def test_critic_latent_is_the_models_prediction():
     assert not z_next.requires_grad and z_next.shape == (6, trainer.latent_dim)
 
 
+def test_added_states_join_the_statistics_when_committed_or_updated():
+    trainer = labelled_trainer()
+    rng = np.random.default_rng(5)
+    states = [rng.normal(2.0, 3.0, (4, 3)) for _ in range(30)]
+    for k, s in enumerate(states):
+        trainer.add(s, np.ones((4, 1)), np.full(4, k == 0))
+    assert trainer.normalizer.count == 0, "adds alone leave the statistics in use"
+    trainer.update(0)
+    mean, std = trainer.normalizer.statistics()
+    every = np.concatenate(states).astype(np.float32).astype(np.float64)
+    np.testing.assert_allclose(mean.numpy(), every.mean(0), rtol=1e-10)
+    np.testing.assert_allclose(std.numpy(), np.sqrt(every.var(0, ddof=1) + 1e-8), rtol=1e-10)
+    trainer.add(states[0] + 100.0, np.ones((4, 1)), np.zeros(4, bool))
+    trainer.commit_statistics()
+    assert trainer.normalizer.count == len(every) + 4
+
+
 def test_state_round_trip_continues_identically(tmp_path):
     def run(trainer, start, steps):
         rng = np.random.default_rng(start)

@@ -234,6 +234,16 @@ def test_a_diverging_run_stops_with_the_last_good_state(tmp_path, monkeypatch, w
     assert all(torch.isfinite(v).all() for v in good["alg"]["actor_state_dict"].values())
 
 
+def test_a_missing_gpu_is_named_before_anything_is_built(tmp_path, monkeypatch):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(ValueError, match="torch sees no CUDA device .*--device cpu"):
+        build(tiny("stand-dance", "skoop", "device=cuda"), tmp_path)
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    with pytest.raises(ValueError, match=r"--device cuda:2: torch sees 1 CUDA device\(s\), numbered from 0"):
+        build(tiny("stand-dance", "skoop", "device=cuda:2"), tmp_path)
+
+
 def test_train_config_maps_onto_rsl_rl(tmp_path):
     runner = build(tiny("push-door", "ppo-eqic"), tmp_path)
     rc = rsl_rl_config(tiny("push-door", "ppo-eqic"), runner.task)
@@ -327,6 +337,33 @@ def test_minibatches_see_the_latent_of_the_koopman_model_the_rollout_used(tmp_pa
     assert not alg.critic.stored_latent_is_current
     after = dict(alg.koopman.model.named_parameters())
     assert any(not torch.equal(p, after[n]) for n, p in frozen["model"].named_parameters()), "the Koopman model was updated"
+
+
+def test_minibatches_read_the_latent_each_value_was_computed_with(tmp_path):
+    """Through a rollout the Koopman normaliser's statistics stay fixed, so the
+    latent that went into each stored value is the one PPO's update reads;
+    the rollout's states join the statistics for the next one."""
+    runner = build(tiny(), tmp_path)
+    runner.warm_up()
+    alg, norm = runner.alg, runner.alg.koopman.normalizer
+    count = float(norm.count)
+    latents, stats = [], []
+    real_act = alg.act
+
+    def act(obs):
+        actions = real_act(obs)
+        latents.append(obs["koopman_latent"].clone())
+        stats.append(tuple(t.clone() for t in norm.statistics()))
+        return actions
+
+    alg.act = act
+    runner.learn(1)
+    steps = alg.storage.num_transitions_per_env
+    assert len(latents) == steps
+    for mean, std in stats[1:]:
+        assert torch.equal(mean, stats[0][0]) and torch.equal(std, stats[0][1])
+    assert torch.equal(alg.storage.observations["koopman_latent"], torch.stack(latents))
+    assert float(norm.count) == count + steps * runner.env.num_envs
 
 
 def test_the_background_koopman_update_trains_exactly_as_the_serial_one(tmp_path):

@@ -77,14 +77,21 @@ def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Cal
         for i in range(sizes.iterations):
             order = labels[i % len(labels):] + labels[: i % len(labels)]
             for label in order:
+                _sync(sizes.device)
                 start = time.perf_counter()
                 runners[label][0].learn(1)
+                _sync(sizes.device)  # GPU work still queued belongs to this iteration
                 times[label].append(time.perf_counter() - start)
             progress(f"[bench train] round {i + 1}/{sizes.iterations}: " + ", ".join(f"{a} {times[a][-1]:.2f} s" for a in labels))
     rollout = {}
     for label, (runner, cfg) in runners.items():
         rollout[label] = cfg.ppo.num_steps_per_env * sizes.num_envs / float(np.median(runner.collect_times[1:]))
     return times, rollout
+
+
+def _sync(device: str) -> None:
+    if device.startswith("cuda"):
+        torch.cuda.synchronize(device)
 
 
 def _ratio(times: dict[str, list[float]], label: str, baseline: str) -> float:

@@ -34,7 +34,7 @@ class KoopmanConfig:
     hidden_dims: tuple[int, ...] = (128, 128, 128, 128)
     activation: str = "elu"
     horizon: int = 5
-    normalize: bool = True  # running mean/std of the state, updated from every add
+    normalize: bool = True  # running mean/std of the state, updated once per rollout
     loss: LossConfig = field(default_factory=LossConfig)
     # online training
     learning_rate: float = 1e-3

@@ -4,7 +4,9 @@ The trainer owns the model, its Adam optimiser, the prioritised
 :class:`~skoop._native.SequenceReplay` of trajectory windows and the state
 normaliser. Every env step goes in through :meth:`add`; each PPO iteration
 calls :meth:`update` for K prioritised minibatches, and the critic's latent
-comes from :meth:`latent`.
+comes from :meth:`latent`. The states added join the normaliser's statistics
+at :meth:`commit_statistics` (at the latest when :meth:`update` begins), so a
+rollout's latents all use the statistics it began with.
 """
 
 from __future__ import annotations
@@ -85,7 +87,11 @@ class KoopmanTrainer:
         s = _numpy(states, np.float32)
         self.replay.add(s, _numpy(actions, np.float32), _numpy(episode_starts, bool))
         if self.cfg.normalize:
-            self.normalizer.update(s)
+            self.normalizer.stage(s)
+
+    def commit_statistics(self) -> None:
+        """Let the normaliser's statistics include every state added so far."""
+        self.normalizer.commit()
 
     def beta(self, iteration: int) -> float:
         """Importance-sampling exponent, linear from beta_start to beta_end."""
@@ -102,6 +108,7 @@ class KoopmanTrainer:
                 f"Koopman replay holds {len(self.replay)} windows, fewer than a minibatch of "
                 f"{self.cfg.batch_size}: fill it with warm-up rollouts first"
             )
+        self.commit_statistics()
         self.model.train()
         sums = {"koopman/loss": 0.0, "koopman/reconstruction": 0.0, "koopman/latent_prediction": 0.0, "koopman/state_prediction": 0.0}
         beta = self.beta(iteration)

@@ -7,16 +7,16 @@ observations; the critic computes its latent from x_k ("koopman") and u_k
 with the current autoencoder at rollout time. (x_k, u_k, episode start) go
 into the Koopman replay.
 
-Per iteration, after the rollout: the latent of every stored transition is
-recomputed once with the autoencoder as it stands (the one the rollout used,
-with the normaliser's latest statistics). PPO's minibatches read it; the
-autoencoder does not change for them, so this equals recomputing it in every
-minibatch, and the critic's inputs come from the same autoencoder as those
-that gave the stored values. Then the Koopman trainer takes its K
-minibatches, from its own replay with its own optimiser. Neither step reads
-what the other writes, so by default the Koopman minibatches run on a second
-thread while PPO updates; ``koopman.background_update=false`` runs them after
-it, with the same result.
+The autoencoder and its normaliser's statistics stay fixed through a rollout
+(its states join the statistics when its update begins, and only the Koopman
+minibatches change the autoencoder). So the latent stored with each transition
+is the one its value was computed with, and equals what recomputing it in
+every minibatch before the Koopman update would give: PPO's minibatches read
+it from the storage. The Koopman trainer then takes
+its K minibatches, from its own replay with its own optimiser. Neither
+update reads what the other writes, so by default the Koopman minibatches run
+on a second thread while PPO updates; ``koopman.background_update=false``
+runs them after it, with the same result.
 """
 
 from __future__ import annotations
@@ -55,9 +55,9 @@ class KoopmanCritic(MLPModel):
     """rsl-rl-lib's MLPModel whose input group "koopman_latent" is filled by
     the current Koopman model: z_{k+1} = A f(x_k) + B u_k when ``predict``,
     else z_k = f(x_k); detached. It is computed on every forward, except while
-    ``stored_latent_is_current``: SkoopPPO sets that during PPO's epochs, where
-    the Koopman model does not change and the stored latent was recomputed
-    with it once for the whole rollout."""
+    ``stored_latent_is_current``: SkoopPPO sets that during PPO's epochs, which
+    read the latent stored at rollout (the Koopman trainer may be changing
+    the model meanwhile, on its own thread)."""
 
     koopman: KoopmanTrainer | None = None  # set by SkoopPPO once both exist
     predict: bool = True
@@ -175,8 +175,9 @@ class SkoopPPO(PPO):
         return loss_dict, stats_dict
 
     def _update_with_koopman(self) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
-        stored = self.storage.observations
-        stored[LATENT] = self.critic.latent(stored.view(-1)).view(*stored.batch_size, -1)
+        # PPO reads the latents stored at rollout; the rollout's states join
+        # the statistics now, for the Koopman minibatches and the next rollout
+        self.koopman.commit_statistics()
         job = None
         try:
             if self.koopman.ready and self.koopman.cfg.background_update:

@@ -166,6 +166,7 @@ class SkoopRunner(OnPolicyRunner):
                     obs, rewards, dones, extras = self.env.step(actions.to(self.env.device))
                     self.alg.process_env_step(obs.to(self.device), rewards.to(self.device), dones.to(self.device), extras)
                 self.alg.storage.clear()
+                k.commit_statistics()  # as an update would: the next rollout normalises with this one's states in
                 done += 1
                 if time.monotonic() - reported > 10:
                     reported = time.monotonic()
@@ -237,7 +238,10 @@ class SkoopRunner(OnPolicyRunner):
         atomic_save({"file": path.name, "iter": state["iter"]}, path.parent / "latest.pt")
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None) -> dict:
-        state = read_checkpoint(Path(path), map_location or self.device)
+        # onto the CPU: load_state_dict copies into the device's parameters and
+        # moves optimiser state beside them, but leaves Adam's step counters on
+        # the CPU (on the GPU they would cost a device wait per parameter per step)
+        state = read_checkpoint(Path(path), map_location or "cpu")
         self.alg.load(state["alg"], load_cfg, strict)
         self.current_learning_iteration = state["iter"]
         self.last_good = {"iter": state["iter"], "alg": copy.deepcopy(self.alg.save(include_replay=False))}

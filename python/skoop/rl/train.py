@@ -73,8 +73,12 @@ def default_run_dir(cfg: TrainConfig) -> Path:
 def build(cfg: TrainConfig, run_dir: Path) -> SkoopRunner:
     torch.set_num_threads(max(1, cfg.torch_threads))
     torch.manual_seed(cfg.seed)
-    if cfg.device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError("--device cuda was asked for, but torch sees no CUDA device")
+    if cfg.device.startswith("cuda"):
+        if not torch.cuda.is_available():
+            raise ValueError(f"--device {cfg.device} was asked for, but torch sees no CUDA device (a CUDA run resumes on the CPU with --device cpu)")
+        index = torch.device(cfg.device).index
+        if index is not None and index >= torch.cuda.device_count():
+            raise ValueError(f"--device {cfg.device}: torch sees {torch.cuda.device_count()} CUDA device(s), numbered from 0")
     validate(cfg)
     cfg.sync_env()
     task = make_task(cfg.task, cfg.env, cfg.robot)

@@ -27,11 +27,12 @@ def test_mirrored_state_and_action_give_the_mirrored_step(task):
     report = check_symmetry(task, pairs=6, steps=8)
     assert report.ok(1e-6), report.table(1e-6)
     assert report.compared >= 24, "most pair-steps must be compared"
-    assert report.errors[-1].group == "reward" and report.errors[-1].worst in report_terms(task), "reward terms were compared"
+    assert report.reward_terms == set(reward_terms(task)), "every reward term was compared"
+    assert report.errors[-1].group == "reward"
 
 
-def report_terms(task):
-    return set(make_task(task, check_cfg(task, pairs=1)).reward_weights) | {"exact"}
+def reward_terms(task):
+    return set(make_task(task, check_cfg(task, pairs=1)).reward_weights)
 
 
 def test_a_wrong_observation_kind_is_named():

@@ -24,10 +24,12 @@ def test_analyze_reports_the_models_spectrum_and_errors(runs, capsys):
     p = r["prediction"]
     assert set(p) == {"right", "left", "right_mirrored"}
     # the ecDAE is equivariant: the mirror image of a trajectory is predicted exactly as well
-    for key in ("reconstruction", "latent_one_step", "state_h_step"):
+    for key in ("reconstruction", "latent_one_step", "state_h_step", "state_window"):
         assert p["right_mirrored"][key] == pytest.approx(p["right"][key], rel=1e-4)
     m = r["invariant_mode"]
-    assert m["full"] == pytest.approx(p["right"]["state_h_step"], rel=1e-6)
+    for side in ("right", "left", "right_mirrored"):
+        assert m[side]["full"] == pytest.approx(p[side]["state_h_step"], rel=1e-6)
+    assert m["right_mirrored"]["removed"] == pytest.approx(m["right"]["removed"], rel=1e-4)
     assert abs(m["abs"] - 1) <= min(abs(abs(np.linalg.eigvals(a)) - 1)) + 1e-9  # the mode closest to the unit circle
     assert (run_dir / "eval" / "eigenvalues.png").read_bytes()[:4] == b"\x89PNG"
 

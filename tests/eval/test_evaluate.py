@@ -118,24 +118,33 @@ def test_summary_numbers_from_hand_made_outcomes():
         dt = 0.02
 
     outcomes = {
-        "length": np.array([200.0, 100.0, 300.0, 400.0]),
-        "return": np.array([1.0, 2.0, 3.0, 4.0]),
-        "travel": np.array([2.5, 0.1, 1.0, 0.0]),
-        "mean_power": np.array([50.0, 10.0, 20.0, 5.0]),
-        "mass": np.array([10.0, 10.0, 10.0, 10.0]),
-        "success": np.array([1.0, 0.0, 1.0, 0.0]),
-        "time_to_open": np.array([3.0, np.nan, 5.0, 7.0]),
-        "door_angle": np.array([1.5, 0.2, 1.5, 1.5]),
+        "length": np.array([200.0, 100.0, 300.0, 400.0, 250.0]),
+        "return": np.array([1.0, 2.0, 3.0, 4.0, 5.0]),
+        "travel": np.array([2.5, 0.1, 1.0, 0.2, 3.0]),
+        "mean_power": np.array([50.0, 10.0, 20.0, 5.0, 40.0]),
+        "mass": np.full(5, 10.0),
+        "success": np.array([1.0, 0.0, 0.0, 1.0, 1.0]),
+        "time_to_open": np.array([3.0, np.nan, np.nan, 7.0, 4.0]),
+        "door_angle": np.array([1.5, 0.2, 1.0, 1.5, 1.5]),
+        "mean_v_xy_sq_error": np.array([0.1, 0.2, 0.3, 0.4, 0.5]),
+        "mean_w_z_sq_error": np.array([1.0, 2.0, 3.0, 4.0, 5.0]),
     }
     r = summarize(Door(), outcomes)
-    assert r["success_rate"] == 0.5
-    assert r["time_to_completion_s"] == 4.0  # mean over the successful episodes: (3 + 5) / 2
-    # CoT of the episodes that travelled >= 0.5 m: 50 W x 4 s / (10 kg 9.81 2.5 m) and 20 W x 6 s / (10 kg 9.81 1 m)
-    cot = [50 * 4 / (10 * 9.81 * 2.5), 20 * 6 / (10 * 9.81 * 1.0)]
-    assert r["cost_of_transport"] == pytest.approx(np.mean(cot))
-    assert r["cost_of_transport_episodes"] == 2
-    assert r["cost_of_transport_success"] == pytest.approx(np.mean(cot))
-    assert r["mean_return"] == 2.5 and r["mean_length_s"] == pytest.approx(5.0)
+    assert r["success_rate"] == 0.6 and r["success_rate_se"] == pytest.approx(np.sqrt(0.6 * 0.4 / 5))
+    assert r["time_to_completion_s"] == pytest.approx(14 / 3)  # mean over the successful episodes: (3 + 7 + 4) / 3
+    # CoT of the episodes that travelled >= 0.5 m, mean power x duration / (m g travel)
+    cot = {0: 50 * 4 / (10 * 9.81 * 2.5), 2: 20 * 6 / (10 * 9.81 * 1.0), 4: 40 * 5 / (10 * 9.81 * 3.0)}
+    assert r["cost_of_transport"] == pytest.approx(np.mean(list(cot.values())))
+    assert r["cost_of_transport_episodes"] == 3
+    # successes only (episode 3 succeeded but barely moved)
+    assert r["cost_of_transport_success"] == pytest.approx((cot[0] + cot[4]) / 2)
+    assert r["cost_of_transport_success_episodes"] == 2
+    assert r["mean_return"] == 3.0 and r["mean_length_s"] == pytest.approx(250 * 0.02)
+    assert r["mean_door_angle"] == pytest.approx(1.14)
+    # tracking errors are per step: each episode weighs by its length
+    lengths = outcomes["length"]
+    assert r["tracking_mse_v_xy"] == pytest.approx(np.dot(lengths, [0.1, 0.2, 0.3, 0.4, 0.5]) / lengths.sum())
+    assert r["tracking_mse_w_z"] == pytest.approx(np.dot(lengths, [1.0, 2.0, 3.0, 4.0, 5.0]) / lengths.sum())
 
 
 def test_json_output_is_valid(runs, capsys):

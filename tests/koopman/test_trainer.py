@@ -87,13 +87,17 @@ def test_training_windows_come_from_single_episodes():
 
 def test_critic_latent_is_the_models_prediction():
     trainer = labelled_trainer()
-    for k in range(10):
-        trainer.add(np.random.default_rng(k).standard_normal((4, 3)), np.ones((4, 1)), np.full(4, k == 0))
+    added = [np.random.default_rng(k).normal(2.0, 3.0, (4, 3)) for k in range(10)]
+    for k, s in enumerate(added):
+        trainer.add(s, np.ones((4, 1)), np.full(4, k == 0))
+    trainer.commit_statistics()
+    every = np.concatenate(added).astype(np.float32)
+    mean, std = torch.as_tensor(every.mean(0)), torch.as_tensor(every.std(0, ddof=1))
     x, u = torch.randn(6, 3), torch.randn(6, 1)
     z_now, z_next = trainer.latent(x), trainer.latent(x, u)
     m = trainer.model
     with torch.no_grad():
-        z = m.encode(trainer.normalizer(x))
+        z = m.encode((x - mean) / std)
         torch.testing.assert_close(z_now, z)
         torch.testing.assert_close(z_next, m.transition(z) + m.control(u))
     assert not z_next.requires_grad and z_next.shape == (6, trainer.latent_dim)

@@ -36,8 +36,16 @@ def test_every_variant_trains_on_every_task(task, algo, tmp_path):
     assert any(p.name.startswith("events") for p in tmp_path.iterdir()), "TensorBoard logs"
 
 
+def normalised_by_hand(k, states):
+    """The states normalised with the trainer's statistics, which the warm-up made far from the identity."""
+    mean, std = k.normalizer.statistics()
+    assert k.normalizer.count > 0 and (std - 1).abs().max() > 0.1
+    return ((states.double() - mean) / std).float()
+
+
 def test_the_critic_gets_the_predicted_latent(tmp_path):
     runner = build(tiny(), tmp_path)
+    runner.warm_up()
     alg, k = runner.alg, runner.alg.koopman
     assert alg.critic.predict
     obs = runner.env.get_observations()
@@ -46,7 +54,7 @@ def test_the_critic_gets_the_predicted_latent(tmp_path):
     latent = obs["koopman_latent"]
     assert latent.shape == (8, k.latent_dim) == (8, 3 * runner.task.frame_layout.dim)
     with torch.no_grad():
-        want = k.model.step(k.model.encode(k.normalizer(obs["koopman"])), actions)
+        want = k.model.step(k.model.encode(normalised_by_hand(k, obs["koopman"])), actions)
     torch.testing.assert_close(latent, want)
     assert torch.equal(obs["koopman_action"], actions)
     # the symmetric critic's input representation includes the latent's, in isotypic layout
@@ -95,12 +103,13 @@ def test_the_replay_weights_anneal_over_the_run(tmp_path):
 
 def test_nopred_critic_gets_the_current_latent(tmp_path):
     runner = build(tiny("stand-dance", "skoop-nosym-nopred"), tmp_path)
+    runner.warm_up()
     obs = runner.env.get_observations()
     with torch.inference_mode():
         runner.alg.act(obs)
     k = runner.alg.koopman
     with torch.no_grad():
-        torch.testing.assert_close(obs["koopman_latent"], k.model.encode(k.normalizer(obs["koopman"])))
+        torch.testing.assert_close(obs["koopman_latent"], k.model.encode(normalised_by_hand(k, obs["koopman"])))
 
 
 def assert_same(a, b, path=""):

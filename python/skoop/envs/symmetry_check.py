@@ -40,6 +40,7 @@ class SymmetryReport:
     errors: list[GroupError]
     compared: int  # pair-steps in which neither env reset, so states could be compared
     termination_mismatches: int  # pair-steps in which only one of the two envs terminated
+    reward_terms: frozenset[str] = frozenset()  # the reward terms compared (each of the task's, normally)
 
     def worst(self) -> GroupError:
         return max(self.errors, key=lambda e: e.max_error)
@@ -111,6 +112,7 @@ def check_symmetry(task_name: str, robot: str = "cyberdog2", pairs: int = 8, ste
         task.step(rng.uniform(-0.5, 0.5, (task.num_envs, task.nj)))
     worst = {g: (0.0, "exact") for g in ("dynamics", "reward", *layouts)}
     compared = mismatches = 0
+    terms_seen: set[str] = set()
 
     def keep(group: str, value: float, where: str) -> None:
         if value > worst[group][0]:
@@ -129,8 +131,9 @@ def check_symmetry(task_name: str, robot: str = "cyberdog2", pairs: int = 8, ste
         keep("dynamics", *_state_errors(task, s, d))
         for term, values in task.reward_terms_last.items():  # each term, before the total is clipped
             keep("reward", float(np.abs(values[s] - values[d]).max()), term)
+            terms_seen.add(term)
         for group, layout in layouts.items():
             err = np.abs(reps[group].act(1, obs[group][s].astype(np.float64)) - obs[group][d])
             keep(group, *_worst_field(layout, err))
     errors = [GroupError(g, *worst[g]) for g in ("policy", "privileged", "koopman", "dynamics", "reward")]
-    return SymmetryReport(task_name, robot, n, steps, errors, compared, mismatches)
+    return SymmetryReport(task_name, robot, n, steps, errors, compared, mismatches, frozenset(terms_seen))

@@ -1,13 +1,15 @@
 """``skoop analyze RUN_DIR``: the Koopman model of a run (paper Tables III-IV).
 
-- |lambda(A)|_max, kappa(C) and rank(C)/n of C = [B, AB, ..., A^{n-1}B];
+- |lambda(A)|_max, kappa(C) and rank(C)/n of C = [B, AB, ..., A^{n-1}B]
+  (kappa infinite when rank(C) < n, with kappa of the controllable part beside);
 - the eigenvalues of A on the unit circle (a PNG);
-- reconstruction, 1-step latent and H-step state MSE (normalised units) on
-  trajectories of the trained policy in the training task ("right") and in the
-  mirrored task ("left": the left door, the mirrored commands), and on the
-  exact mirror image of the right trajectories;
-- the invariant-mode ablation: the H-step MSE with the eigenvalue closest to
-  |lambda| = 1 removed from A, and with only that mode kept.
+- reconstruction, 1-step latent, H-step and window-mean state MSE (state
+  errors in the state's units, comparable between models) on trajectories of
+  the trained policy in the training task ("right") and in the mirrored task
+  ("left": the left door, the mirrored commands), and on the exact mirror
+  image of the right trajectories;
+- the invariant-mode ablation on each of those: the H-step MSE with the
+  eigenvalue closest to |lambda| = 1 removed from A, and with only that mode kept.
 """
 
 from __future__ import annotations
@@ -79,7 +81,7 @@ def analyze(
     result: dict = {
         **run.identity(), "latent_dim": n, "horizon": horizon,
         "spectral_radius": spec.spectral_radius,
-        "controllability": {"rank": ctrl["rank"], "rank_fraction": ctrl["rank_fraction"], "cond": ctrl["cond"], "tol": ctrl["tol"]},
+        "controllability": {k: ctrl[k] for k in ("rank", "rank_fraction", "cond", "cond_rank", "tol")},
         "eigenvalues": {"real": spec.eigenvalues.real, "imag": spec.eigenvalues.imag},
         "prediction": {},
     }
@@ -97,8 +99,12 @@ def analyze(
     reps = task.representations(C2)
     mirrored = mirror_windows(*data["right"], reps["koopman"], reps["actions"])
     result["prediction"]["right_mirrored"] = dataclasses.asdict(prediction_errors(model, normalizer, *mirrored)) | {"windows": len(mirrored[0])}
-    ab = invariant_mode_ablation(model, normalizer, *data["right"])
-    result["invariant_mode"] = {"eigenvalue": [ab.eigenvalue.real, ab.eigenvalue.imag], "abs": abs(ab.eigenvalue), "full": ab.full, "removed": ab.removed, "only": ab.only}
+    data["right_mirrored"] = mirrored
+    result["invariant_mode"] = {}
+    for side, windows_of_side in data.items():
+        ab = invariant_mode_ablation(model, normalizer, *windows_of_side)
+        result["invariant_mode"][side] = {"full": ab.full, "removed": ab.removed, "only": ab.only}
+    result["invariant_mode"] |= {"eigenvalue": [ab.eigenvalue.real, ab.eigenvalue.imag], "abs": abs(ab.eigenvalue)}
     out = run.run_dir / "eval"
     plots.eigenvalues([(f"{run.cfg.algo} (n={n})", spec.eigenvalues)], out / "eigenvalues.png", f"eigenvalues of A, {run.label}")
     save_json(result, out / "analyze.json")
@@ -109,14 +115,18 @@ def format_result(r: dict) -> str:
     c, p, m = r["controllability"], r["prediction"], r["invariant_mode"]
     lines = [
         f"{r['task']} / {r['algo']} (seed {r['seed']}, {r['checkpoint']}): latent n = {r['latent_dim']}, H = {r['horizon']}",
-        f"  |lambda(A)|max {r['spectral_radius']:.4f}   kappa(C) {c['cond']:.3g}   rank(C)/n {c['rank']}/{r['latent_dim']} = {c['rank_fraction']:.3f} (tol {c['tol']:.2g})",
-        "  MSE (normalised)      reconstruction   1-step latent   H-step state   windows",
+        f"  |lambda(A)|max {r['spectral_radius']:.4f}   kappa(C) {c['cond']:.3g} (controllable part {c['cond_rank']:.3g})"
+        f"   rank(C)/n {c['rank']}/{r['latent_dim']} = {c['rank_fraction']:.3f} (tol {c['tol']:.2g})",
+        f"  invariant mode lambda = {m['eigenvalue'][0]:+.4f}{m['eigenvalue'][1]:+.4f}i (|lambda| {m['abs']:.4f})",
+        "  MSE                  reconstruction   1-step latent   H-step state   window state   inv. removed   inv. only   windows",
     ]
     for side in ("right", "left", "right_mirrored"):
         if side not in p:
             lines.append(f"  {side:<20} (the mirrored task is the task itself)")
             continue
-        e = p[side]
-        lines.append(f"  {side:<20} {e['reconstruction']:>14.4g} {e['latent_one_step']:>15.4g} {e['state_h_step']:>14.4g} {e['windows']:>9}")
-    lines.append(f"  invariant mode lambda = {m['eigenvalue'][0]:+.4f}{m['eigenvalue'][1]:+.4f}i (|lambda| {m['abs']:.4f}): H-step MSE full {m['full']:.4g}, removed {m['removed']:.4g}, only {m['only']:.4g}")
+        e, ab = p[side], m[side]
+        lines.append(
+            f"  {side:<20} {e['reconstruction']:>14.4g} {e['latent_one_step']:>15.4g} {e['state_h_step']:>14.4g}"
+            f" {e['state_window']:>14.4g} {ab['removed']:>14.4g} {ab['only']:>11.4g} {e['windows']:>9}"
+        )
     return "\n".join(lines)

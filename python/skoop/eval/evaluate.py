@@ -120,8 +120,11 @@ def summarize(task: LeggedTask, outcomes: dict[str, np.ndarray]) -> dict:
     if "success" in outcomes:
         ok = outcomes["success"] > 0
         out["success_rate"] = float(np.mean(ok))
+        out["success_rate_se"] = float(np.sqrt(out["success_rate"] * (1 - out["success_rate"]) / n))  # binomial standard error
         out["time_to_completion_s"] = float(np.mean(outcomes["time_to_open"][ok])) if ok.any() else math.nan
+        # the door's headline CoT, over successful episodes as in the reference
         out["cost_of_transport_success"] = metrics.mean_std(cot[ok])[0] if ok.any() else math.nan
+        out["cost_of_transport_success_episodes"] = int((ok & moved).sum())
         out["mean_door_angle"] = float(np.mean(outcomes["door_angle"]))
     return out
 
@@ -206,7 +209,11 @@ def format_result(result: dict) -> str:
     for s, r in result["sides"].items():
         parts = [f"return {r['mean_return']:.3f}", f"length {r['mean_length_s']:.1f} s"]
         if "success_rate" in r:
-            parts += [f"SR {100 * r['success_rate']:.1f} %", f"TTC {_num(r['time_to_completion_s'], '.2f')} s", f"CoT {_num(r['cost_of_transport'], '.3f')}"]
+            parts += [
+                f"SR {100 * r['success_rate']:.1f} ± {100 * r['success_rate_se']:.1f} %",
+                f"TTC {_num(r['time_to_completion_s'], '.2f')} s",
+                f"CoT {_num(r['cost_of_transport_success'], '.3f')} ({r['cost_of_transport_success_episodes']} successes)",
+            ]
         if "tracking_mse_v_xy" in r:
             parts += [f"MSE v_xy {r['tracking_mse_v_xy']:.4f}", f"w_z {r['tracking_mse_w_z']:.4f}"]
         if "gait" in r and r["gait"]["envs"]:

@@ -65,11 +65,15 @@ def mean_std(values) -> tuple[float, float]:
 
 def format_mean_std(values, digits: int = 3) -> str:
     """"m ± s" over the finite values ("m" for one value), "(k/n)" appended
-    when only k of the n values are finite; "∞" if any is +inf, "n/a" if none
-    is finite."""
+    when only k of the n values are finite; "∞" if all are +inf, "∞ in k/n"
+    before the finite ones' summary if some are, "n/a" if none is a number."""
     v = np.asarray(list(values), dtype=np.float64)
-    if np.any(v == np.inf):
+    infinite = int(np.sum(v == np.inf))
+    if infinite and infinite == v.size:
         return "∞"
+    if infinite:
+        rest = format_mean_std(v[v != np.inf], digits)
+        return f"∞ in {infinite}/{v.size}, else {rest}"
     finite = v[np.isfinite(v)]
     if finite.size == 0:
         return "n/a"

@@ -157,13 +157,13 @@ def report(paths: list[Path], out: Path) -> Path:
         # evaluation
         if any("eval" in r.results for rs in algos.values() for r in rs):
             if task == "push-door":
-                header = ["variant", "SR right [%]", "SR left [%]", "SI [%]", "TTC right / left [s]", "CoT right / left", "OOD SR right [%]", "OOD SR left [%]", "OOD SI [%]"]
+                header = ["variant", "SR right [%]", "SR left [%]", "SI [%]", "TTC right / left [s]", "CoT right / left (successes)", "OOD SR right [%]", "OOD SR left [%]", "OOD SI [%]"]
                 rows = [[a,
                          _cell(algos[a], "eval", "sides", "right", "success_rate", scale=100),
                          _cell(algos[a], "eval", "sides", "left", "success_rate", scale=100),
                          _cell(algos[a], "eval", "symmetry_index"),
                          _sides(algos[a], "time_to_completion_s"),
-                         _sides(algos[a], "cost_of_transport"),
+                         _sides(algos[a], "cost_of_transport_success"),
                          _cell(algos[a], "eval_ood", "sides", "right", "success_rate", scale=100),
                          _cell(algos[a], "eval_ood", "sides", "left", "success_rate", scale=100),
                          _cell(algos[a], "eval_ood", "symmetry_index")] for a in order]
@@ -190,16 +190,24 @@ def report(paths: list[Path], out: Path) -> Path:
         # Koopman analysis
         koop = [a for a in order if any("analyze" in r.results for r in algos[a])]
         if koop:
-            header = ["variant", "\\|λ(A)\\|max", "κ(C)", "rank(C)/n", "H-step MSE right", "H-step MSE left", "H-step MSE mirrored", "inv. mode removed", "inv. mode only"]
+            header = ["variant", "\\|λ(A)\\|max", "κ(C)", "κ controllable part", "rank(C)/n",
+                      "H-step MSE right", "H-step MSE left", "H-step MSE mirrored", "window MSE right", "window MSE left",
+                      "inv. mode removed right", "inv. mode removed left", "inv. mode only right", "inv. mode only left"]
             rows = [[a,
                      _cell(algos[a], "analyze", "spectral_radius", digits=4),
                      _cell(algos[a], "analyze", "controllability", "cond"),
+                     _cell(algos[a], "analyze", "controllability", "cond_rank"),
                      _cell(algos[a], "analyze", "controllability", "rank_fraction"),
                      _cell(algos[a], "analyze", "prediction", "right", "state_h_step"),
                      _cell(algos[a], "analyze", "prediction", "left", "state_h_step"),
                      _cell(algos[a], "analyze", "prediction", "right_mirrored", "state_h_step"),
-                     _cell(algos[a], "analyze", "invariant_mode", "removed"),
-                     _cell(algos[a], "analyze", "invariant_mode", "only")] for a in koop]
+                     _cell(algos[a], "analyze", "prediction", "right", "state_window"),
+                     _cell(algos[a], "analyze", "prediction", "left", "state_window"),
+                     _cell(algos[a], "analyze", "invariant_mode", "right", "removed"),
+                     _cell(algos[a], "analyze", "invariant_mode", "left", "removed"),
+                     _cell(algos[a], "analyze", "invariant_mode", "right", "only"),
+                     _cell(algos[a], "analyze", "invariant_mode", "left", "only")] for a in koop]
+            md += ["State errors are in the state's own units; κ(C) is ∞ when rank(C) < n.", ""]
             md += ["### Koopman model (`skoop analyze`)", ""] + _table(header, rows) + [""]
             series = []
             for a in koop:

@@ -2,12 +2,13 @@
 
 Spectrum and controllability come from :mod:`skoop._native`; prediction
 errors are measured on real trajectory windows (never across an episode
-start), in the normalised state space, optionally with A replaced, which is
-how the invariant-mode ablation works.
+start), in the state's own units, optionally with A replaced, which is how
+the invariant-mode ablation works.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,9 +41,14 @@ def mirror_windows(states: np.ndarray, actions: np.ndarray, state_rep: Rep, acti
 
 @dataclass
 class PredictionErrors:
-    reconstruction: float  # MSE of x vs f^-1(f(x)), over every state of every window
-    latent_one_step: float  # MSE of f(x_{k+1}) vs A f(x_k) + B u_k
-    state_h_step: float  # MSE of x_{k+H} vs f^-1(zhat_{k+H})
+    """Mean squared errors over windows. State errors are in the state's own
+    units (decoded states denormalised), so that models with different
+    normalisers (cDAE and ecDAE, seeds) compare; the latent's in latent units."""
+
+    reconstruction: float  # x vs f^-1(f(x)), over every state of every window
+    latent_one_step: float  # f(x_{k+1}) vs A f(x_k) + B u_k
+    state_h_step: float  # x_{k+H} vs f^-1(zhat_{k+H})
+    state_window: float  # x_t vs f^-1(zhat_t) over t = k..k+H (the training loss's average; t = k is the reconstruction)
 
 
 @torch.no_grad()
@@ -53,14 +59,15 @@ def prediction_errors(
     actions: np.ndarray,
     transition: np.ndarray | None = None,
 ) -> PredictionErrors:
-    """Errors on windows states (N, H+1, d), actions (N, H, m), in normalised
-    units; `transition` replaces A (same basis as ``model.matrices()[0]``)."""
+    """Errors on windows states (N, H+1, d), actions (N, H, m); `transition`
+    replaces A (same basis as ``model.matrices()[0]``)."""
     model.eval()
     p = next(model.parameters())
-    x = normalizer(torch.as_tensor(states, dtype=p.dtype, device=p.device))
+    raw = torch.as_tensor(states, dtype=p.dtype, device=p.device)
     u = torch.as_tensor(actions, dtype=p.dtype, device=p.device)
-    z = model.encode(x)
-    recon = (model.decode(z) - x).square().mean().item()
+    z = model.encode(normalizer(raw))
+    decoded = lambda latent: normalizer.denormalize(model.decode(latent))  # noqa: E731
+    recon = (decoded(z) - raw).square().mean().item()
     if transition is None:
         step = model.step
     else:
@@ -70,11 +77,11 @@ def prediction_errors(
             return zk @ a.T + model.control(uk)
 
     latent = (step(z[:, 0], u[:, 0]) - z[:, 1]).square().mean().item()
-    zh = z[:, 0]
+    rolled = [z[:, 0]]
     for i in range(u.shape[1]):
-        zh = step(zh, u[:, i])
-    state = (model.decode(zh) - x[:, -1]).square().mean().item()
-    return PredictionErrors(recon, latent, state)
+        rolled.append(step(rolled[-1], u[:, i]))
+    state_err = (decoded(torch.stack(rolled, dim=1)) - raw).square()  # (N, H+1, d)
+    return PredictionErrors(recon, latent, state_err[:, -1].mean().item(), state_err.mean().item())
 
 
 @dataclass
@@ -90,16 +97,29 @@ def spectrum(model: KoopmanModel) -> Spectrum:
 
 
 def controllability(model: KoopmanModel, rtol: float | None = None) -> dict:
-    """rank(C) (also as a fraction of n) and kappa(C) for C = [B, AB, ..., A^{n-1}B]."""
+    """rank(C) (also as a fraction of n) and kappa(C) for C = [B, AB, ..., A^{n-1}B].
+
+    kappa(C) is infinite when rank(C) < n: the singular values below the
+    tolerance are rounding noise (faer gives 0 where LAPACK gives 1e-16), and
+    a ratio with them would measure the SVD library. ``cond_rank`` =
+    sigma_max / sigma_rank is the conditioning of the controllable part."""
     a, b = model.matrices()
     res = _native.controllability(a, b, rtol)
-    return {"rank": res["rank"], "rank_fraction": res["rank"] / a.shape[0], "cond": res["cond"], "tol": res["tol"], "singular_values": res["singular_values"]}
+    n, rank, sv = a.shape[0], res["rank"], np.asarray(res["singular_values"])
+    return {
+        "rank": rank,
+        "rank_fraction": rank / n,
+        "cond": res["cond"] if rank == n else math.inf,
+        "cond_rank": float(sv[0] / sv[rank - 1]) if rank > 0 else math.nan,
+        "tol": res["tol"],
+        "singular_values": sv,
+    }
 
 
 @dataclass
 class InvariantModeAblation:
     eigenvalue: complex  # the eigenvalue of A closest to |lambda| = 1
-    full: float  # H-step state MSE with A
+    full: float  # H-step state MSE with A (as in PredictionErrors)
     removed: float  # ... with that mode (and its conjugate) removed from A
     only: float  # ... with only that mode kept
 

@@ -4,23 +4,23 @@ import yaml
 from skoop.rl.config import REFERENCE_PPO, VARIANTS, apply_overrides, default_config, from_dict, to_dict
 
 
-# METHOD.md section 4, written out here rather than read from the table under test
-METHOD_SETTINGS = {
-    ("stand-dance", "ppo"): (1e-4, (512, 256, 128)),
-    ("stand-dance", "ppo-eqic"): (6e-5, (512, 256, 128)),
-    ("walk-slope", "ppo"): (6e-5, (512, 256, 128)),
-    ("walk-slope", "ppo-eqic"): (6e-5, (512, 256, 128)),
-    ("push-door", "ppo"): (2.5e-4, (256, 256, 256)),
-    ("push-door", "ppo-eqic"): (2.5e-4, (256, 256, 256)),
-}
-SKOOP_SETTINGS = (1e-4, (512, 256, 128))  # every SKooP variant on every task
+def method_settings(task, algo):
+    """METHOD.md section 4's sentence on learning rates and widths, written out
+    here rather than read from the table under test."""
+    if algo not in ("ppo", "ppo-eqic"):
+        return 1e-4, (512, 256, 128)  # every SKooP variant
+    if task == "push-door":
+        return 2.5e-4, (256, 256, 256)
+    if task == "walk-slope" or algo == "ppo-eqic":
+        return 6e-5, (512, 256, 128)
+    return 1e-4, (512, 256, 128)  # stand dance PPO
 
 
 @pytest.mark.parametrize("task", ["stand-dance", "walk-slope", "push-door"])
 @pytest.mark.parametrize("algo", sorted(VARIANTS))
 def test_variants_take_the_reference_settings(task, algo):
     cfg = default_config(task, algo)
-    lr, hidden = METHOD_SETTINGS.get((task, algo), SKOOP_SETTINGS)
+    lr, hidden = method_settings(task, algo)
     assert cfg.ppo.learning_rate == lr and cfg.model.hidden_dims == hidden
     family = algo if algo in ("ppo", "ppo-eqic") else "skoop"
     assert REFERENCE_PPO[(task, family)] == (lr, hidden)

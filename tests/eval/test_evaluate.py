@@ -34,6 +34,21 @@ def test_push_door_success_rate_and_symmetry_index(runs, capsys):
         assert r["symmetry_index"] == pytest.approx(metrics.symmetry_index(sr, sl))
 
 
+def test_the_symmetry_index_compares_the_right_and_left_success_rates(runs, monkeypatch):
+    """With unequal rates per door (0.75 right, 0.25 left) SI = 2 |0.5| / 1.0 = 100 %."""
+    from skoop.eval import evaluate as module
+
+    real = module.summarize
+
+    def summarize(task, outcomes):
+        return real(task, outcomes) | {"success_rate": {"right": 0.75, "left": 0.25}[task.cfg.door.side]}
+
+    monkeypatch.setattr(module, "summarize", summarize)
+    r = module.evaluate(runs["push-door"], episodes=2, num_envs=2, progress=None)
+    assert r["sides"]["right"]["success_rate"] == 0.75 and r["sides"]["left"]["success_rate"] == 0.25
+    assert r["symmetry_index"] == pytest.approx(100.0)
+
+
 def test_ood_and_one_side(runs):
     run = runs["push-door"]
     assert main(["eval", str(run), "--episodes", "2", "--num-envs", "2", "--ood", "--side", "left"]) == 0

@@ -1,5 +1,7 @@
 """`skoop report` from tiny runs: tables with mean ± std over seeds, real PNGs."""
 
+import json
+
 import numpy as np
 
 from skoop.cli import main
@@ -22,6 +24,10 @@ def test_report_from_two_seeds(runs, tmp_path, capsys):
     row = next(line for line in md.splitlines() if line.startswith("| skoop | 0, 1 |"))
     assert f"{np.mean(finals):.3g} ± {np.std(finals):.2g}" in row
     assert "### Koopman model" in md and "### Gait" in md
+    # the prediction table has a row per side, with mean ± std over the seeds
+    h_step = [json.loads((r / "eval" / "analyze.json").read_text())["prediction"]["left"]["state_h_step"] for r in seeds]
+    row = next(line for line in md.splitlines() if line.startswith("| skoop | left |"))
+    assert row.split("|")[5].strip() == f"{np.mean(h_step):.3g} ± {np.std(h_step):.2g}"
     assert f"`skoop eval {seeds[1]}`" in md  # named as missing, not invented
     for png in ("stand-dance_reward.png", "stand-dance_eigenvalues.png", "stand-dance_skoop_joint_angles.png"):
         assert is_png(out / png), png

@@ -190,25 +190,25 @@ def report(paths: list[Path], out: Path) -> Path:
         # Koopman analysis
         koop = [a for a in order if any("analyze" in r.results for r in algos[a])]
         if koop:
-            header = ["variant", "\\|λ(A)\\|max", "κ(C)", "κ controllable part", "rank(C)/n",
-                      "H-step MSE right", "H-step MSE left", "H-step MSE mirrored", "window MSE right", "window MSE left",
-                      "inv. mode removed right", "inv. mode removed left", "inv. mode only right", "inv. mode only left"]
+            header = ["variant", "\\|λ(A)\\|max", "\\|λ\\| of the invariant mode", "κ(C)", "κ controllable part", "rank(C)/n"]
             rows = [[a,
                      _cell(algos[a], "analyze", "spectral_radius", digits=4),
+                     _cell(algos[a], "analyze", "invariant_mode", "abs", digits=4),
                      _cell(algos[a], "analyze", "controllability", "cond"),
                      _cell(algos[a], "analyze", "controllability", "cond_rank"),
-                     _cell(algos[a], "analyze", "controllability", "rank_fraction"),
-                     _cell(algos[a], "analyze", "prediction", "right", "state_h_step"),
-                     _cell(algos[a], "analyze", "prediction", "left", "state_h_step"),
-                     _cell(algos[a], "analyze", "prediction", "right_mirrored", "state_h_step"),
-                     _cell(algos[a], "analyze", "prediction", "right", "state_window"),
-                     _cell(algos[a], "analyze", "prediction", "left", "state_window"),
-                     _cell(algos[a], "analyze", "invariant_mode", "right", "removed"),
-                     _cell(algos[a], "analyze", "invariant_mode", "left", "removed"),
-                     _cell(algos[a], "analyze", "invariant_mode", "right", "only"),
-                     _cell(algos[a], "analyze", "invariant_mode", "left", "only")] for a in koop]
-            md += ["State errors are in the state's own units; κ(C) is ∞ when rank(C) < n.", ""]
-            md += ["### Koopman model (`skoop analyze`)", ""] + _table(header, rows) + [""]
+                     _cell(algos[a], "analyze", "controllability", "rank_fraction")] for a in koop]
+            md += ["### Koopman model (`skoop analyze`)", "", "κ(C) is ∞ when rank(C) < n.", ""] + _table(header, rows) + [""]
+            # prediction errors per side, as the paper's Table IV (state errors in the state's units)
+            header = ["variant", "trajectories", "reconstruction", "1-step latent", "H-step state", "window state", "inv. mode removed", "inv. mode only"]
+            rows = []
+            for a in koop:
+                for side in ("right", "left", "right_mirrored"):
+                    if all(_get(r.results, "analyze", "prediction", side) is None for r in algos[a]):
+                        continue
+                    rows.append([a, side.replace("_", " ")]
+                                + [_cell(algos[a], "analyze", "prediction", side, k) for k in ("reconstruction", "latent_one_step", "state_h_step", "state_window")]
+                                + [_cell(algos[a], "analyze", "invariant_mode", side, k) for k in ("removed", "only")])
+            md += ["Mean squared prediction errors, states in their own units:", ""] + _table(header, rows) + [""]
             series = []
             for a in koop:
                 r0 = next(r for r in algos[a] if "analyze" in r.results)

@@ -70,4 +70,5 @@ def test_mean_std_formatting():
     assert metrics.format_mean_std([float("nan")]) == "n/a"
     assert metrics.format_mean_std([float("inf"), float("inf")]) == "∞"
     assert metrics.format_mean_std([float("inf"), 1.0, 3.0]) == "∞ in 1/3, else 2 ± 1"
+    assert metrics.format_mean_std([float("inf"), float("nan")]) == "∞ in 1/2"
     assert metrics.format_mean_std([1.0, 3.0, float("nan")]) == "2 ± 1 (2/3)"  # a seed without a value shows

@@ -34,6 +34,24 @@ def test_report_from_two_seeds(runs, tmp_path, capsys):
         assert f"]({png})" in md
 
 
+def test_an_analysis_in_older_units_is_left_out_and_named(runs, tmp_path):
+    run = runs["stand-dance"][0]
+    assert main(["analyze", str(run), "--episodes", "2", "--num-envs", "2"]) == 0
+    path = run / "eval" / "analyze.json"
+    current = path.read_text()
+    old = json.loads(current)
+    del old["format"]  # as written before the errors were in the state's units
+    path.write_text(json.dumps(old))
+    try:
+        out = tmp_path / "report"
+        assert main(["report", str(run), "--out", str(out)]) == 0
+        md = (out / "report.md").read_text()
+    finally:
+        path.write_text(current)
+    assert "### Koopman model" not in md
+    assert f"`skoop analyze {run}`" in md
+
+
 def test_report_needs_runs(tmp_path, capsys):
     assert main(["report", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
     assert "no run directory" in capsys.readouterr().err

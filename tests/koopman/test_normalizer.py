@@ -117,9 +117,13 @@ def test_a_state_saved_before_staging_existed_loads():
     norm.update(np.array([[1.0, 2.0], [3.0, 5.0]]))
     old = {k: v for k, v in norm.state_dict().items() if k != "_extra_state"}
     loaded = RunningNormalizer(2)
+    loaded.stage(np.array([[100.0, -100.0], [50.0, 20.0], [0.0, 3.0]]))  # staged before the load: replaced by nothing staged
     loaded.load_state_dict(old)
     torch.testing.assert_close(loaded.statistics(), norm.statistics())
     assert loaded.staged_count == 0
+    loaded.update(np.array([[5.0, 7.0]]))
+    norm.update(np.array([[5.0, 7.0]]))
+    torch.testing.assert_close(loaded.statistics(), norm.statistics())
 
 
 def test_bad_input_raises():

@@ -414,6 +414,10 @@ def test_an_interrupt_inside_an_update_checkpoints_the_last_finished_iteration(t
         assert_same(saved["alg"][key], after[1][key], key)
     assert_same(saved["alg"]["koopman"]["model"], after[1]["koopman"]["model"], "koopman")
     assert saved["alg"]["koopman"]["replay"] is not None, "the replay as it is now"
+    # the statistics of iteration 1, with the interrupted rollout's states (in the replay too) staged
+    normalizer = saved["alg"]["koopman"]["normalizer"]
+    assert torch.equal(normalizer["count"], after[1]["koopman"]["normalizer"]["count"])
+    assert normalizer["_extra_state"]["staged_count"] == cfg.num_envs * cfg.ppo.num_steps_per_env
 
 
 def test_an_interrupted_update_waits_for_the_koopman_thread(tmp_path, monkeypatch):

@@ -59,6 +59,10 @@ class StateRecorder:
         return np.concatenate(xs), np.concatenate(us)
 
 
+#: 2: state errors in the state's own units, the ablation per side (1, unmarked: normalised units)
+ANALYZE_FORMAT = 2
+
+
 def analyze(
     run_dir: Path,
     episodes: int = 16,
@@ -79,6 +83,7 @@ def analyze(
     ctrl = controllability(model, rtol)
     n = model.latent_dim
     result: dict = {
+        "format": ANALYZE_FORMAT,
         **run.identity(), "latent_dim": n, "horizon": horizon,
         "spectral_radius": spec.spectral_radius,
         "controllability": {k: ctrl[k] for k in ("rank", "rank_fraction", "cond", "cond_rank", "tol")},

@@ -210,9 +210,9 @@ def format_result(result: dict) -> str:
         parts = [f"return {r['mean_return']:.3f}", f"length {r['mean_length_s']:.1f} s"]
         if "success_rate" in r:
             parts += [
-                f"SR {100 * r['success_rate']:.1f} ± {100 * r['success_rate_se']:.1f} %",
+                f"SR {100 * r['success_rate']:.1f} % (s.e. {100 * r['success_rate_se']:.1f}, {r['episodes']} episodes)",
                 f"TTC {_num(r['time_to_completion_s'], '.2f')} s",
-                f"CoT {_num(r['cost_of_transport_success'], '.3f')} ({r['cost_of_transport_success_episodes']} successes)",
+                f"CoT {_num(r['cost_of_transport_success'], '.3f')} ({r['cost_of_transport_success_episodes']} successes that travelled >= {COT_MIN_TRAVEL} m)",
             ]
         if "tracking_mse_v_xy" in r:
             parts += [f"MSE v_xy {r['tracking_mse_v_xy']:.4f}", f"w_z {r['tracking_mse_w_z']:.4f}"]

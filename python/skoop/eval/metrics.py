@@ -72,8 +72,8 @@ def format_mean_std(values, digits: int = 3) -> str:
     if infinite and infinite == v.size:
         return "∞"
     if infinite:
-        rest = format_mean_std(v[v != np.inf], digits)
-        return f"∞ in {infinite}/{v.size}, else {rest}"
+        rest = v[np.isfinite(v)]
+        return f"∞ in {infinite}/{v.size}" + (f", else {format_mean_std(rest, digits)}" if rest.size else "")
     finite = v[np.isfinite(v)]
     if finite.size == 0:
         return "n/a"

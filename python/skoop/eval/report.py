@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from skoop.eval import plots
+from skoop.eval.analyze import ANALYZE_FORMAT
 from skoop.eval.evaluate import GAIT_WINDOW
 from skoop.eval.metrics import format_mean_std
 from skoop.rl.config import VARIANTS
@@ -69,13 +70,19 @@ def read_scalars(run_dir: Path, tags: tuple[str, ...] = (REWARD_TAG, SUCCESS_TAG
     return out
 
 
+# results whose numbers changed meaning: an older file is left out and its command listed again
+RESULT_FORMATS = {"analyze": ANALYZE_FORMAT}
+
+
 def load_record(run_dir: Path) -> RunRecord:
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     rec = RunRecord(run_dir, cfg["task"], cfg["algo"], int(cfg["seed"]))
     for name in ("eval", "eval_ood", "analyze", "sim2sim"):
         path = run_dir / "eval" / f"{name}.json"
         if path.is_file():
-            rec.results[name] = json.loads(path.read_text())
+            result = json.loads(path.read_text())
+            if result.get("format", 1) >= RESULT_FORMATS.get(name, 1):
+                rec.results[name] = result
     rec.scalars = read_scalars(run_dir)
     return rec
 
@@ -232,7 +239,7 @@ def report(paths: list[Path], out: Path) -> Path:
                     for a in s2s] for c in conds]
                 md += [f"{simulation} simulation", ""] + _table(["condition"] + columns, rows) + [""]
     if missing:
-        md += ["## Not measured yet", "", "These runs have no evaluation results; run:", ""] + [f"- {m}" for m in missing] + [""]
+        md += ["## Not measured yet", "", "These runs have no evaluation results, or ones an older skoop wrote in other units; run:", ""] + [f"- {m}" for m in missing] + [""]
     path = out / "report.md"
     path.write_text("\n".join(md))
     return path

@@ -116,7 +116,8 @@ class RunningNormalizer(nn.Module):
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # a checkpoint from before staging existed has nothing staged
-        state_dict.setdefault(prefix + "_extra_state", self.get_extra_state() | {"staged_count": 0.0})
+        count, mean, m2 = _empty_summary(self.mean.shape[0])
+        state_dict.setdefault(prefix + "_extra_state", {"staged_count": count, "staged_mean": mean, "staged_m2": m2})
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
 

@@ -10,9 +10,8 @@ into the Koopman replay.
 The autoencoder and its normaliser's statistics stay fixed through a rollout
 (its states join the statistics when its update begins, and only the Koopman
 minibatches change the autoencoder). So the latent stored with each transition
-is the one its value was computed with, and equals what recomputing it in
-every minibatch before the Koopman update would give: PPO's minibatches read
-it from the storage. The Koopman trainer then takes
+is the one its value was computed with, from the rollout's statistics and
+model, and PPO's minibatches read it from the storage. The Koopman trainer then takes
 its K minibatches, from its own replay with its own optimiser. Neither
 update reads what the other writes, so by default the Koopman minibatches run
 on a second thread while PPO updates; ``koopman.background_update=false``
@@ -121,7 +120,7 @@ class SkoopPPO(PPO):
             return super().act(obs)
         self.transition.hidden_states = (self.actor.get_hidden_state(), self.critic.get_hidden_state())
         actions = self.actor(obs, stochastic_output=True).detach()
-        obs[ACTION] = actions  # stored with the observations: minibatches recompute the latent from it
+        obs[ACTION] = actions  # the predicted latent's input, stored with the observations
         self.transition.actions = actions
         self.transition.values = self.critic(obs).detach()
         self.transition.actions_log_prob = self.actor.get_output_log_prob(actions).detach()
@@ -176,7 +175,10 @@ class SkoopPPO(PPO):
 
     def _update_with_koopman(self) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
         # PPO reads the latents stored at rollout; the rollout's states join
-        # the statistics now, for the Koopman minibatches and the next rollout
+        # the statistics now, for the Koopman minibatches and the next rollout.
+        # Kept staged too, for the checkpoint of an interrupted update, which
+        # holds the statistics of the last finished iteration
+        self.staged_at_update = self.koopman.normalizer.get_extra_state()
         self.koopman.commit_statistics()
         job = None
         try:

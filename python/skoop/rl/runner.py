@@ -258,13 +258,19 @@ class SkoopRunner(OnPolicyRunner):
     def save_interrupted(self, path: Path) -> None:
         """The checkpoint at a Ctrl-C. Inside an update, part of its minibatches
         are applied: then the learner of the last finished iteration (kept for
-        a divergence) goes in, with the Koopman replay as it is now."""
+        a divergence) goes in, with the Koopman replay as it is now and the
+        interrupted rollout's states staged for the normaliser."""
         if not self.alg.mid_update or self.last_good is None:
             self.save(str(path))
             return
         alg = dict(self.last_good["alg"])
-        if alg.get("koopman") is not None and self.alg.koopman.cfg.save_replay:
-            alg["koopman"] = {**alg["koopman"], "replay": self.alg.koopman.replay.state_dict()}
+        if alg.get("koopman") is not None:
+            koopman = dict(alg["koopman"])
+            if self.alg.koopman.cfg.save_replay:
+                koopman["replay"] = self.alg.koopman.replay.state_dict()
+            # the interrupted rollout's states, staged again (the replay holds them too)
+            koopman["normalizer"] = {**koopman["normalizer"], "_extra_state": self.alg.staged_at_update}
+            alg["koopman"] = koopman
         self._save_as_latest(self.checkpoint(alg, self.last_good["iter"]), path)
 
     def save_last_good(self, path: Path) -> bool:

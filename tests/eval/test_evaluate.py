@@ -147,6 +147,7 @@ def test_summary_numbers_from_hand_made_outcomes():
     r = summarize(Door(), outcomes)
     assert r["success_rate"] == 0.6 and r["success_rate_se"] == pytest.approx(np.sqrt(0.6 * 0.4 / 5))
     assert r["time_to_completion_s"] == pytest.approx(14 / 3)  # mean over the successful episodes: (3 + 7 + 4) / 3
+    assert r["episode_length_success_s"] == pytest.approx((200 + 400 + 250) / 3 * 0.02)  # the reference's TTC
     # CoT of the episodes that travelled >= 0.5 m, mean power x duration / (m g travel)
     cot = {0: 50 * 4 / (10 * 9.81 * 2.5), 2: 20 * 6 / (10 * 9.81 * 1.0), 4: 40 * 5 / (10 * 9.81 * 3.0)}
     assert r["cost_of_transport"] == pytest.approx(np.mean(list(cot.values())))

@@ -122,6 +122,8 @@ def summarize(task: LeggedTask, outcomes: dict[str, np.ndarray]) -> dict:
         out["success_rate"] = float(np.mean(ok))
         out["success_rate_se"] = float(np.sqrt(out["success_rate"] * (1 - out["success_rate"]) / n))  # binomial standard error
         out["time_to_completion_s"] = float(np.mean(outcomes["time_to_open"][ok])) if ok.any() else math.nan
+        # the reference's: the successful episodes' whole length
+        out["episode_length_success_s"] = float(np.mean(outcomes["length"][ok]) * task.dt) if ok.any() else math.nan
         # the door's headline CoT, over successful episodes as in the reference
         out["cost_of_transport_success"] = metrics.mean_std(cot[ok])[0] if ok.any() else math.nan
         out["cost_of_transport_success_episodes"] = int((ok & moved).sum())

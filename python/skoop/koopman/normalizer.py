@@ -108,21 +108,23 @@ class RunningNormalizer(nn.Module):
 
     # the staged data goes into checkpoints too (a Ctrl-C comes mid-rollout)
     def get_extra_state(self) -> dict:
-        count, mean, m2 = self._staged
-        return {"staged_count": count, "staged_mean": mean.copy(), "staged_m2": m2.copy()}
+        return _summary_state(*self._staged)
 
     def set_extra_state(self, state: dict) -> None:
         self._staged = (float(state["staged_count"]), np.array(state["staged_mean"], dtype=np.float64), np.array(state["staged_m2"], dtype=np.float64))
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # a checkpoint from before staging existed has nothing staged
-        count, mean, m2 = _empty_summary(self.mean.shape[0])
-        state_dict.setdefault(prefix + "_extra_state", {"staged_count": count, "staged_mean": mean, "staged_m2": m2})
+        state_dict.setdefault(prefix + "_extra_state", _summary_state(*_empty_summary(self.mean.shape[0])))
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
 
 def _empty_summary(dim: int) -> tuple[float, np.ndarray, np.ndarray]:
     return 0.0, np.zeros(dim), np.zeros(dim)
+
+
+def _summary_state(count: float, mean: np.ndarray, m2: np.ndarray) -> dict:
+    return {"staged_count": count, "staged_mean": mean.copy(), "staged_m2": m2.copy()}
 
 
 def _merged(count, mean, m2, n, batch_mean, batch_m2):

@@ -78,6 +78,10 @@ class SkoopPPO(PPO):
 
     koopman: KoopmanTrainer | None
     mid_update: bool = False  # inside update(): an interrupt now leaves part of its minibatches applied
+    # the normaliser's staged states as the update began (the rollout's), for
+    # the checkpoint of an interrupted update, which holds the statistics of
+    # the last finished iteration; None without a Koopman model
+    staged_at_update: dict | None = None
 
     @classmethod
     def construct_algorithm(cls, obs: TensorDict, env: Any, cfg: dict, device: str) -> SkoopPPO:
@@ -145,6 +149,8 @@ class SkoopPPO(PPO):
     # --- learning
 
     def update(self) -> tuple[dict[str, float], dict[str, float]]:
+        if self.koopman is not None:
+            self.staged_at_update = self.koopman.normalizer.get_extra_state()
         self.mid_update = True
         try:
             if self.koopman is None:
@@ -175,10 +181,7 @@ class SkoopPPO(PPO):
 
     def _update_with_koopman(self) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
         # PPO reads the latents stored at rollout; the rollout's states join
-        # the statistics now, for the Koopman minibatches and the next rollout.
-        # Kept staged too, for the checkpoint of an interrupted update, which
-        # holds the statistics of the last finished iteration
-        self.staged_at_update = self.koopman.normalizer.get_extra_state()
+        # the statistics now, for the Koopman minibatches and the next rollout
         self.koopman.commit_statistics()
         job = None
         try:

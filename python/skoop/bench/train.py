@@ -83,6 +83,11 @@ def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Cal
                 _sync(sizes.device)  # GPU work still queued belongs to this iteration
                 times[label].append(time.perf_counter() - start)
             progress(f"[bench train] round {i + 1}/{sizes.iterations}: " + ", ".join(f"{a} {times[a][-1]:.2f} s" for a in labels))
+        # before the directory goes: an open TensorBoard writer flushes from its
+        # own thread and may write into it while it is being removed
+        for runner, _ in runners.values():
+            if runner.logger.writer is not None:
+                runner.logger.writer.close()
     rollout = {}
     for label, (runner, cfg) in runners.items():
         rollout[label] = cfg.ppo.num_steps_per_env * sizes.num_envs / float(np.median(runner.collect_times[1:]))

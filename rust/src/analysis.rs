@@ -62,7 +62,10 @@ fn evd_failed(e: impl std::fmt::Debug) -> Error {
 /// A power of two near 1 / max|a_ij|: scaling by it is exact, and keeps the
 /// eigensolver away from under- and overflow for extreme magnitudes.
 fn balancing_scale(a: &Matrix) -> f64 {
-    let m = a.data.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    power_of_two_scale(a.data.iter().fold(0.0f64, |m, v| m.max(v.abs())))
+}
+
+fn power_of_two_scale(m: f64) -> f64 {
     if m > 0.0 {
         // at most 2^1000: for a subnormal m, 1 / m itself would overflow
         (-m.log2().round()).min(1000.0).exp2()
@@ -152,9 +155,15 @@ pub fn controllability(a: &Matrix, b: &Matrix, rtol: Option<f64>) -> Result<Cont
             )));
         }
     }
-    let sv = c
+    // the SVD of a scaled copy (exact: a power of two), so that subnormal or huge
+    // entries keep their singular values instead of flushing them to 0
+    let scale = power_of_two_scale((0..n * m).fold(0.0f64, |acc, j| c.col(j).iter().fold(acc, |a, v| a.max(v.abs()))));
+    let sv: Vec<f64> = (&c * faer::Scale(scale))
         .singular_values()
-        .map_err(|e| Error::Numerical(format!("SVD of the controllability matrix failed ({e:?})")))?;
+        .map_err(|e| Error::Numerical(format!("SVD of the controllability matrix failed ({e:?})")))?
+        .into_iter()
+        .map(|s| s / scale)
+        .collect();
     let smax = sv.first().copied().unwrap_or(0.0);
     let smin = sv.last().copied().unwrap_or(0.0);
     let tol = match rtol {

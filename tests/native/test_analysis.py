@@ -163,3 +163,14 @@ def test_eigvals_at_extreme_scales_match_numpy(scale):
     a, _ = random_model(20, 1, seed=3)
     ours = _native.eigvals(a * scale)
     np.testing.assert_allclose(sort_complex(ours / scale), sort_complex(np.linalg.eigvals(a)), atol=1e-9)
+
+
+def test_subnormal_controllability_keeps_its_singular_values():
+    """The SVD runs on a power-of-two-scaled copy: a subnormal B is not flushed to rank 0."""
+    b = np.array([[2.2250738585072014e-309], [0.0]])
+    a = np.array([[0.0, 0.0], [1.0, 0.0]])
+    res = _native.controllability(a, b)
+    c = np.hstack([b, a @ b])
+    sv = np.linalg.svd(c, compute_uv=False)
+    np.testing.assert_array_equal(res["singular_values"], sv)
+    assert res["rank"] == np.linalg.matrix_rank(c) == 2

@@ -7,7 +7,9 @@ width, float16/32/64 arrays, integers float64 holds exactly. Floats are not
 taken as integers, bools not as numbers; lossy input raises TypeError or
 ValueError naming the argument. The large per-step arrays (``SequenceReplay.add``,
 ``Representation.apply``/``apply_into``) are borrowed without a copy and must
-be numpy arrays of exactly the stated dtype.
+be numpy arrays of exactly the stated dtype. Scalars follow the same rule:
+counts and seeds are ints or numpy integers (seeds in [0, 2**64)), rates and
+tolerances are numbers; a bool is neither.
 """
 
 from typing import Any, TypedDict, TypeVar

@@ -307,3 +307,40 @@ def test_large_arrays_stay_zero_copy_and_say_what_to_pass(call, match):
     with pytest.raises(TypeError, match=match):
         call(buf)
     assert len(buf) == 0 and buf.steps_added == 0
+
+
+# Scalars follow the arrays' rule: integers for counts and seeds, numbers for
+# rates and tolerances, never a bool; an out-of-range value names its argument.
+SCALAR_REFUSALS = {
+    "bool capacity": (lambda: SumTree(True), TypeError, r"^capacity must be an integer, got a bool$"),
+    "float capacity": (lambda: SumTree(4.0), TypeError, r"^capacity must be an integer, got float$"),
+    "huge capacity": (lambda: SumTree(2**70), ValueError, r"^capacity = 1180591620717411303424 is too large$"),
+    "int beyond 128 bits": (lambda: SumTree(10**40), ValueError, r"^capacity = 1(0){40} is out of range$"),
+    "bool batch_size": (lambda: SumTree(4).sample(True, 0), TypeError, r"^batch_size must be an integer, got a bool$"),
+    "negative seed": (lambda: SumTree(4).sample(1, -1), ValueError, r"^seed must be in \[0, 2\*\*64\), got -1$"),
+    "seed 2**64": (lambda: SumTree(4).sample(1, 2**64), ValueError, r"^seed must be in \[0, 2\*\*64\), got 18446744073709551616$"),
+    "bool num_envs": (lambda: SequenceReplay(40, True, 3, 2, 2), TypeError, r"^num_envs must be an integer, got a bool$"),
+    "bool alpha": (lambda: SequenceReplay(40, 2, 3, 2, 2, alpha=True), TypeError, r"^alpha must be a number, got a bool$"),
+    "text eps": (lambda: SequenceReplay(40, 2, 3, 2, 2, eps="1e-6"), TypeError, r"^eps must be a number, got str$"),
+    "huge beta": (lambda: SequenceReplay(40, 2, 3, 2, 2).sample(1, 10**400, 0), ValueError, r"^beta = 1000.* is too large for a float64$"),
+    "bool atol": (lambda: Representation(np.eye(2)).is_orthogonal(True), TypeError, r"^atol must be a number, got a bool$"),
+    "bool rtol": (lambda: _native.controllability(np.eye(2), np.ones((2, 1)), rtol=False), TypeError, r"^rtol must be a number, got a bool$"),
+    "negative state capacity": (lambda: SequenceReplay.from_state_dict({**SequenceReplay(40, 2, 3, 2, 2).state_dict(), "capacity": -1}), ValueError, r"^replay state 'capacity' must be at least 0, got -1$"),
+}
+
+
+@pytest.mark.parametrize("call, error, match", SCALAR_REFUSALS.values(), ids=SCALAR_REFUSALS.keys())
+def test_scalars_are_integers_or_numbers_never_bools(call, error, match):
+    with pytest.raises(error, match=match):
+        call()
+
+
+def test_integer_scalars_take_numpy_integers_and_any_64_bit_seed():
+    tree = SumTree(np.int32(4))
+    tree.update([0], [1.0])
+    for seed in (0, 2**63, 2**64 - 1, np.uint64(2**64 - 1)):
+        ids, _ = tree.sample(np.int64(3), seed)
+        assert ids.tolist() == [0, 0, 0]
+    buf = SequenceReplay(np.int64(40), 2, 3, 2, 2, alpha=np.float32(0.5), eps=1)
+    assert (buf.alpha, buf.eps) == (0.5, 1.0)
+    assert Representation(np.eye(2)).is_orthogonal(0)

@@ -1,4 +1,4 @@
-use super::convert::{check_shape, floats_f64};
+use super::convert::{check_shape, floats_f64, real};
 use crate::analysis::{self, Matrix};
 use numpy::ndarray::Array2;
 use numpy::prelude::*;
@@ -45,8 +45,9 @@ fn controllability<'py>(
     py: Python<'py>,
     a: &Bound<'py, PyAny>,
     b: &Bound<'py, PyAny>,
-    rtol: Option<f64>,
+    rtol: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let rtol = rtol.map(|r| real("rtol", r)).transpose()?;
     let (ad, ar, ac) = matrix_arg(a, "A")?;
     let (bd, br, bc) = matrix_arg(b, "B")?;
     let res = py.detach(|| {

@@ -3,9 +3,9 @@
 
 use numpy::prelude::*;
 use numpy::{Element, PyArrayDyn, PyReadonlyArrayDyn, PyUntypedArray};
-use pyo3::exceptions::{PyMemoryError, PyTypeError, PyValueError};
+use pyo3::exceptions::{PyMemoryError, PyOverflowError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBool, PyDict};
 use std::borrow::Cow;
 
 /// A borrowed numpy array of exactly element type `T` (checkpoint fields,
@@ -311,14 +311,48 @@ pub fn check_shape(name: &str, shape: &[usize], expected: &[Option<usize>]) -> P
     )))
 }
 
-/// A count from Python, refusing negatives with a message naming it.
-pub fn count(name: &str, v: i64, min: i64) -> PyResult<usize> {
-    if v < min {
-        return Err(PyValueError::new_err(format!("{name} must be at least {min}, got {v}")));
+/// An integer scalar from Python: an int or a numpy integer, never a bool or a
+/// float (the same rule as for arrays). pyo3's own conversion would take a
+/// bool and answer an out-of-range int with an OverflowError that does not
+/// say which argument it was.
+pub fn integer(name: &str, v: &Bound<'_, PyAny>) -> PyResult<i128> {
+    if v.is_instance_of::<PyBool>() {
+        return Err(PyTypeError::new_err(format!("{name} must be an integer, got a bool")));
     }
-    usize::try_from(v).map_err(|_| PyValueError::new_err(format!("{name} = {v} is too large")))
+    match v.extract::<i128>() {
+        Ok(n) => Ok(n),
+        Err(e) if e.is_instance_of::<PyOverflowError>(v.py()) => {
+            Err(PyValueError::new_err(format!("{name} = {v} is out of range")))
+        }
+        Err(_) => Err(PyTypeError::new_err(format!("{name} must be an integer, got {}", type_name(v)))),
+    }
 }
 
-pub fn parse_seed(v: i64) -> PyResult<u64> {
-    u64::try_from(v).map_err(|_| PyValueError::new_err(format!("seed must be non-negative, got {v}")))
+/// A count from Python, at least `min`, with a message naming it.
+pub fn count(name: &str, v: &Bound<'_, PyAny>, min: usize) -> PyResult<usize> {
+    let n = integer(name, v)?;
+    if n < min as i128 {
+        return Err(PyValueError::new_err(format!("{name} must be at least {min}, got {n}")));
+    }
+    usize::try_from(n).map_err(|_| PyValueError::new_err(format!("{name} = {n} is too large")))
+}
+
+/// A seed: any integer in [0, 2**64), as the generator takes.
+pub fn parse_seed(v: &Bound<'_, PyAny>) -> PyResult<u64> {
+    let n = integer("seed", v)?;
+    u64::try_from(n).map_err(|_| PyValueError::new_err(format!("seed must be in [0, 2**64), got {n}")))
+}
+
+/// A real scalar: an int, a float or a numpy number, not a bool.
+pub fn real(name: &str, v: &Bound<'_, PyAny>) -> PyResult<f64> {
+    if v.is_instance_of::<PyBool>() {
+        return Err(PyTypeError::new_err(format!("{name} must be a number, got a bool")));
+    }
+    v.extract::<f64>().map_err(|e| {
+        if e.is_instance_of::<PyOverflowError>(v.py()) {
+            PyValueError::new_err(format!("{name} = {v} is too large for a float64"))
+        } else {
+            PyTypeError::new_err(format!("{name} must be a number, got {}", type_name(v)))
+        }
+    })
 }

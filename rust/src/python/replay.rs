@@ -1,4 +1,6 @@
-use super::convert::{bools, check_shape, contiguous, count, floats_f64, ints_i64, parse_seed, typed, zero_copy};
+use super::convert::{
+    bools, check_shape, contiguous, count, floats_f64, integer, ints_i64, parse_seed, real, typed, zero_copy,
+};
 use crate::replay::{ReplayConfig, ReplayState, SequenceReplay};
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::prelude::*;
@@ -44,18 +46,23 @@ impl PySequenceReplay {
     }
 }
 
+/// The prioritization exponent and the priority floor when not given (the PER paper's alpha).
+const DEFAULT_ALPHA: f64 = 0.6;
+const DEFAULT_EPS: f64 = 1e-6;
+
 #[pymethods]
 impl PySequenceReplay {
     #[new]
-    #[pyo3(signature = (capacity, num_envs, state_dim, action_dim, horizon, alpha=0.6, eps=1e-6))]
+    #[pyo3(signature = (capacity, num_envs, state_dim, action_dim, horizon, alpha=None, eps=None))]
+    #[pyo3(text_signature = "(capacity, num_envs, state_dim, action_dim, horizon, alpha=0.6, eps=1e-6)")]
     fn new(
-        capacity: i64,
-        num_envs: i64,
-        state_dim: i64,
-        action_dim: i64,
-        horizon: i64,
-        alpha: f64,
-        eps: f64,
+        capacity: &Bound<'_, PyAny>,
+        num_envs: &Bound<'_, PyAny>,
+        state_dim: &Bound<'_, PyAny>,
+        action_dim: &Bound<'_, PyAny>,
+        horizon: &Bound<'_, PyAny>,
+        alpha: Option<&Bound<'_, PyAny>>,
+        eps: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let cfg = ReplayConfig {
             capacity: count("capacity", capacity, 1)?,
@@ -63,8 +70,8 @@ impl PySequenceReplay {
             state_dim: count("state_dim", state_dim, 1)?,
             action_dim: count("action_dim", action_dim, 1)?,
             horizon: count("horizon", horizon, 1)?,
-            alpha,
-            eps,
+            alpha: alpha.map_or(Ok(DEFAULT_ALPHA), |v| real("alpha", v))?,
+            eps: eps.map_or(Ok(DEFAULT_EPS), |v| real("eps", v))?,
         };
         Ok(Self::wrap(SequenceReplay::new(cfg)?))
     }
@@ -96,8 +103,15 @@ impl PySequenceReplay {
     /// A prioritized minibatch: dict(states float32[B, H+1, d], actions
     /// float32[B, H, m], weights float32[B], ids int64[B]). The weights are
     /// (N P(i))^-beta normalised by their maximum in the batch.
-    fn sample<'py>(&self, py: Python<'py>, batch_size: i64, beta: f64, seed: i64) -> PyResult<Bound<'py, PyDict>> {
+    fn sample<'py>(
+        &self,
+        py: Python<'py>,
+        batch_size: &Bound<'py, PyAny>,
+        beta: &Bound<'py, PyAny>,
+        seed: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
         let batch_size = count("batch_size", batch_size, 1)?;
+        let beta = real("beta", beta)?;
         let seed = parse_seed(seed)?;
         let b = self.detached(py, |buf| buf.sample(batch_size, beta, seed))??;
         let c = self.config;
@@ -200,26 +214,26 @@ impl PySequenceReplay {
     /// Rebuilds a buffer from `state_dict()`'s output, checking its consistency.
     #[staticmethod]
     fn from_state_dict(state: &Bound<'_, PyDict>) -> PyResult<Self> {
-        let format: i64 = item(state, "format")?.extract()?;
-        if format != STATE_FORMAT {
+        let format = integer_item(state, "format")?;
+        if format != i128::from(STATE_FORMAT) {
             return Err(PyValueError::new_err(format!(
                 "replay state has format {format}; this version reads format {STATE_FORMAT}"
             )));
         }
         let config = ReplayConfig {
-            capacity: item(state, "capacity")?.extract()?,
-            num_envs: item(state, "num_envs")?.extract()?,
-            state_dim: item(state, "state_dim")?.extract()?,
-            action_dim: item(state, "action_dim")?.extract()?,
-            horizon: item(state, "horizon")?.extract()?,
-            alpha: item(state, "alpha")?.extract()?,
-            eps: item(state, "eps")?.extract()?,
+            capacity: count_item(state, "capacity")?,
+            num_envs: count_item(state, "num_envs")?,
+            state_dim: count_item(state, "state_dim")?,
+            action_dim: count_item(state, "action_dim")?,
+            horizon: count_item(state, "horizon")?,
+            alpha: real(&format!("replay state 'alpha'"), &item(state, "alpha")?)?,
+            eps: real(&format!("replay state 'eps'"), &item(state, "eps")?)?,
         };
         config.validate()?;
         let (s, n) = (config.slots(), config.num_envs);
         let st = ReplayState {
             config,
-            steps_added: item(state, "steps_added")?.extract()?,
+            steps_added: count_item(state, "steps_added")? as u64,
             states: flat::<f32>(state, "states", "float32", &[s, n, config.state_dim])?,
             actions: flat::<f32>(state, "actions", "float32", &[s, n, config.action_dim])?,
             episode_starts: flat_bools(state, "episode_starts", &[s, n])?,
@@ -251,6 +265,15 @@ impl PySequenceReplay {
 fn item<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
     d.get_item(key)?
         .ok_or_else(|| PyKeyError::new_err(format!("replay state is missing the key '{key}'")))
+}
+
+/// A count field of the state (0 allowed: `validate` judges each field).
+fn count_item(d: &Bound<'_, PyDict>, key: &str) -> PyResult<usize> {
+    count(&format!("replay state '{key}'"), &item(d, key)?, 0)
+}
+
+fn integer_item(d: &Bound<'_, PyDict>, key: &str) -> PyResult<i128> {
+    integer(&format!("replay state '{key}'"), &item(d, key)?)
 }
 
 fn flat<T: Element + Clone>(d: &Bound<'_, PyDict>, key: &str, dtype: &str, shape: &[usize]) -> PyResult<Vec<T>> {

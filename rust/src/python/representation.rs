@@ -1,4 +1,4 @@
-use super::convert::{asarray_hint, check_shape, contiguous, floats_f64, got, ints_i64, read};
+use super::convert::{asarray_hint, check_shape, contiguous, floats_f64, got, ints_i64, read, real};
 use crate::representation::{Element as RepElement, Representation};
 use numpy::ndarray::Array2;
 use numpy::prelude::*;
@@ -72,8 +72,10 @@ impl PyRepresentation {
         Ok(m.into_pyarray(py))
     }
 
-    #[pyo3(signature = (atol=1e-10))]
-    fn is_orthogonal(&self, atol: f64) -> PyResult<bool> {
+    #[pyo3(signature = (atol=None))]
+    #[pyo3(text_signature = "(self, atol=1e-10)")]
+    fn is_orthogonal(&self, atol: Option<&Bound<'_, PyAny>>) -> PyResult<bool> {
+        let atol = atol.map_or(Ok(1e-10), |v| real("atol", v))?;
         // a NaN or negative tolerance would make every comparison vacuous or impossible
         if !(atol.is_finite() && atol >= 0.0) {
             return Err(PyValueError::new_err(format!("atol must be a finite number >= 0, got {atol}")));

@@ -21,7 +21,7 @@ fn read_indices(obj: &Bound<'_, PyAny>) -> PyResult<Vec<i64>> {
 #[pymethods]
 impl PySumTree {
     #[new]
-    fn new(capacity: i64) -> PyResult<Self> {
+    fn new(capacity: &Bound<'_, PyAny>) -> PyResult<Self> {
         Ok(Self { tree: SumTree::new(count("capacity", capacity, 1)?)? })
     }
 
@@ -74,8 +74,8 @@ impl PySumTree {
     fn sample<'py>(
         &self,
         py: Python<'py>,
-        batch_size: i64,
-        seed: i64,
+        batch_size: &Bound<'py, PyAny>,
+        seed: &Bound<'py, PyAny>,
     ) -> PyResult<(Bound<'py, PyArray1<i64>>, Bound<'py, PyArray1<f64>>)> {
         let mut rng = Pcg64::seed_from_u64(parse_seed(seed)?);
         let (leaves, prios) = self.tree.sample(count("batch_size", batch_size, 1)?, &mut rng)?;

@@ -164,11 +164,17 @@ pub fn controllability(a: &Matrix, b: &Matrix, rtol: Option<f64>) -> Result<Cont
         .into_iter()
         .map(|s| s / scale)
         .collect();
+    if sv.iter().any(|s| !s.is_finite()) {
+        return Err(Error::Numerical(
+            "the largest singular value of the controllability matrix exceeds float64's range".into(),
+        ));
+    }
     let smax = sv.first().copied().unwrap_or(0.0);
     let smin = sv.last().copied().unwrap_or(0.0);
     let tol = match rtol {
         Some(r) => r * smax,
-        None => smax * (n.max(n * m) as f64) * f64::EPSILON,
+        // eps first: smax * n alone overflows for smax near f64::MAX
+        None => smax * ((n.max(n * m) as f64) * f64::EPSILON),
     };
     Ok(Controllability {
         matrix: to_row_major(c.as_ref()),

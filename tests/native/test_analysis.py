@@ -174,3 +174,21 @@ def test_subnormal_controllability_keeps_its_singular_values():
     sv = np.linalg.svd(c, compute_uv=False)
     np.testing.assert_array_equal(res["singular_values"], sv)
     assert res["rank"] == np.linalg.matrix_rank(c) == 2
+
+
+def test_default_rank_tolerance_of_a_huge_matrix_is_finite():
+    """numpy's tolerance smax * max(shape) * eps, multiplied so that it cannot overflow."""
+    b = np.array([[0.0], [0.0], [5.992310449541053e307]])
+    res = _native.controllability(np.zeros((3, 3)), b)
+    assert res["tol"] == pytest.approx(5.992310449541053e307 * (3 * np.finfo(float).eps))
+    assert res["rank"] == 1
+
+
+def test_singular_values_beyond_float64_are_an_error():
+    """sqrt(3) x 1.1e308 has no float64: refuse instead of reporting inf."""
+    a = np.zeros((3, 3))
+    a[1, 1] = 1.0
+    b = np.zeros((3, 1))
+    b[1, 0] = 1.1e308
+    with pytest.raises(_native.NumericalError, match="exceeds float64's range"):
+        _native.controllability(a, b)

@@ -67,6 +67,21 @@ class RewardCurriculumConfig:
 
 
 @dataclass
+class AssistConfig:
+    """A CPU training aid, off in the paper's presets (it changes the dynamics,
+    so it is a task change): a virtual PD torque on the trunk toward the
+    task's upright direction, faded linearly from full strength to 0 over
+    `decay_steps` env steps, so that balance is practised while falls are
+    still rare and the policy takes the load over gradually (the assistance
+    curriculum of Yu, Turk and Liu 2018, "Learning symmetric and low-energy
+    locomotion"). Evaluation never assists."""
+
+    kp: float = 0.0  # N m per unit sin(tilt) from the upright direction; 0: off
+    kd: float = 0.0  # N m s/rad on the trunk's tilting rate (turning about the upright is free)
+    decay_steps: int = 19_200  # env steps to fade out (800 iterations of 24 steps)
+
+
+@dataclass
 class PenaltyWeights:
     """The penalties every task shares (TASKS.md), multiplied by dt in the env;
     a task's reward weights extend this with its own terms. 0 disables a term."""
@@ -126,6 +141,13 @@ class LeggedConfig:
     reward_curriculum: RewardCurriculumConfig = field(default_factory=RewardCurriculumConfig)
     allow_contact_steps: int = 30  # the first steps in which feet and rear calves may touch
     joint_vel_scale: float = 0.0  # the reference feeds joint velocities x 0
+    # A CPU training aid, off in the paper's presets (it changes the start-state
+    # distribution, so it is a task change): this share of the envs that reset
+    # continue instead from a copy of a random other env that stands on its rear
+    # legs, so that balancing is practised from the first iterations rather than
+    # only after every episode has learnt to rise. Evaluation never restarts.
+    restart_from_standing: float = 0.0
+    assist: AssistConfig = field(default_factory=AssistConfig)
     eval_mode: bool = False  # no pushes, no observation noise, no curricula, no CoM offset
     ood_orientation_deg: float = 0.0  # initial roll, pitch, yaw each + U(+-this) (paper: 15)
     # overrides for robustness tests (None: use the randomisation)
@@ -152,12 +174,28 @@ class ObsTerm:
     noise: float = 0.0
 
 
+#: "standing on the rear legs" for restarts: the body x axis within ~25 deg of vertical
+STANDING_BODY_X_Z = 0.9
+
+
 class LeggedTask:
     """Base class of the tasks. Arrays are numpy, leading axis = env."""
 
     cfg: LeggedConfig
+    #: whether a copy of one env's robot state is a valid state of another env
+    #: (true on a shared plane without per-env objects; tasks say so)
+    restarts_supported: bool = False
 
     def __init__(self, cfg: LeggedConfig, robot: RobotSpec):
+        if not 0.0 <= cfg.restart_from_standing <= 1.0:
+            raise ValueError(f"restart_from_standing is a share of resets in [0, 1], got {cfg.restart_from_standing}")
+        if cfg.restart_from_standing > 0 and not self.restarts_supported:
+            raise ValueError(f"{type(self).__name__} has per-env objects or terrain: restart_from_standing must be 0")
+        a = cfg.assist
+        if min(a.kp, a.kd) < 0 or a.decay_steps < 1:
+            raise ValueError(f"assist needs kp, kd >= 0 and decay_steps >= 1, got {a}")
+        if (a.kp or a.kd) and type(self).upright_direction is LeggedTask.upright_direction:
+            raise ValueError(f"{type(self).__name__} declares no upright direction: assist.kp and assist.kd must be 0")
         self.cfg, self.robot = cfg, robot
         self.rng = np.random.default_rng(cfg.seed)
         spec = robot.spec()
@@ -345,6 +383,7 @@ class LeggedTask:
         self.last_joint_vel = np.zeros((n, nj))
         self.prev_joint_pos = np.zeros((n, nj))
         self.episode_step = np.zeros(n, dtype=np.int64)
+        self.restarted = np.zeros(n, dtype=bool)  # the episode continues a copied state
         self.gait_index = np.zeros(n)
         self.first_foot_pos = np.zeros((n, len(self.feet), 3))
         self.history = np.zeros((n, self.cfg.history, self.frame_layout.dim))
@@ -452,6 +491,7 @@ class LeggedTask:
         self.actions[ids] = self.last_actions[ids] = self.older_actions[ids] = hold
         self.last_joint_vel[ids] = qvel[:, 6 : 6 + self.nj]
         self.episode_step[ids] = 0
+        self.restarted[ids] = False
         self.gait_index[ids] = 0.0
         self.history[ids] = 0.0
         for s in self.episode_sums.values():
@@ -521,6 +561,7 @@ class LeggedTask:
         self.actions[:] = np.clip(actions, -c.action_clip, c.action_clip)
         self.last_joint_vel[:] = self.joint_vel
         self.prev_joint_pos[:] = self.joint_pos
+        self._assist()
         self.sim.step(self._control_sequence())
         self.episode_step += 1
         self.common_step += 1
@@ -542,6 +583,31 @@ class LeggedTask:
         return self.last_obs, rewards, dones, time_outs, log
 
     gait_frequency = 2.5  # Hz
+
+    def upright_direction(self) -> np.ndarray:
+        """(N, 3) world direction the trunk's x axis should point along when the
+        robot stands on its rear legs; tasks that stand declare it (LeggedConfig.assist)."""
+        raise NotImplementedError
+
+    @property
+    def assist_scale(self) -> float:
+        a = self.cfg.assist
+        if self.cfg.eval_mode or not (a.kp or a.kd):
+            return 0.0
+        return max(0.0, 1.0 - self.common_step / a.decay_steps)
+
+    def _assist(self) -> None:
+        """LeggedConfig.assist: the trunk torque for the coming control step (world frame)."""
+        scale = self.assist_scale
+        if scale == 0.0:
+            if self.cfg.assist.kp or self.cfg.assist.kd:
+                self.sim.xfrc_applied[:, self.base_id] = 0.0
+            return
+        u = self.upright_direction()
+        tilt = np.cross(self.body_x, u)  # about the axis that turns x toward u; |.| = sin(angle)
+        w = rot.rotate(self.base_quat, self.base_ang_vel)
+        w_tilt = w - np.sum(w * u, axis=1, keepdims=True) * u
+        self.sim.xfrc_applied[:, self.base_id, 3:6] = scale * (self.cfg.assist.kp * tilt - self.cfg.assist.kd * w_tilt)
 
     def pre_reward_update(self) -> None:
         """Per-step task bookkeeping before rewards (commands, object state)."""
@@ -618,13 +684,43 @@ class LeggedTask:
                     # one flag per ended episode: the logger's mean over the iteration is the
                     # share of its ended episodes each term ended (Isaac Lab's Episode_Termination)
                     log[f"termination/{key.removeprefix('ended_by_')}"] = fired
+            fresh = ~self.restarted[ids]
+            if self.cfg.restart_from_standing > 0 and fresh.any():
+                # the task's own measure: episodes that began lying down, as evaluation's do
+                log["episode/length_normal_start"] = float(np.mean(self.episode_step[ids][fresh]))
             self.update_curricula(ids, log)
             rc = self.cfg.reward_curriculum
             if self._curriculum_on and self.common_step % rc.every_steps == 0 and episode_reward > rc.threshold:
                 self.curriculum_scale = min(1.0, self.curriculum_scale + rc.step)
             log["curriculum/negative_reward_scale"] = self.curriculum_scale
+            if self.cfg.assist.kp or self.cfg.assist.kd:
+                log["curriculum/assist_scale"] = self.assist_scale
         self.reset(ids)
+        self._restart_from_standing(ids)
         return log
+
+    def _restart_from_standing(self, ids: np.ndarray) -> None:
+        """LeggedConfig.restart_from_standing: some of the just-reset envs `ids`
+        become copies of random envs that are past their first steps and stand
+        up; each keeps its own physical parameters and draws its own commands."""
+        share = self.cfg.restart_from_standing
+        if share <= 0 or self.cfg.eval_mode or len(ids) == 0:
+            return
+        candidates = (self.episode_step > self.cfg.allow_contact_steps) & (self.body_x[:, 2] > STANDING_BODY_X_Z)
+        candidates[ids] = False
+        pool = np.flatnonzero(candidates)
+        dst = ids[self.rng.random(len(ids)) < share]
+        if len(pool) == 0 or len(dst) == 0:
+            return
+        src = pool[self.rng.integers(len(pool), size=len(dst))]
+        self.sim.set_state(dst, self.sim.qpos[src].copy(), self.sim.qvel[src].copy())
+        for name in ("actions", "last_actions", "older_actions", "last_joint_vel", "prev_joint_pos", "first_foot_pos", "start_pos", "history"):
+            getattr(self, name)[dst] = getattr(self, name)[src]
+        self.episode_step[dst] = self.episode_step[src]
+        self.gait_index[dst] = self.gait_index[src]
+        self._refresh()
+        self.reset_task(dst)  # commands relative to the copied heading
+        self.restarted[dst] = True
 
     def update_curricula(self, ids: np.ndarray, log: dict) -> None:
         """Task curricula, given the envs about to reset (before their sums are cleared)."""

@@ -46,6 +46,7 @@ class StandDanceConfig(LeggedConfig):
 
 class StandDance(LeggedTask):
     cfg: StandDanceConfig
+    restarts_supported = True  # one plane, no per-env objects
 
     def _allocate(self) -> None:
         super()._allocate()
@@ -68,6 +69,9 @@ class StandDance(LeggedTask):
 
     def privileged_terms(self) -> tuple[ObsTerm, ...]:
         return self.shared_privileged_terms(PENALISED)
+
+    def upright_direction(self) -> np.ndarray:
+        return R.upright_vector(self, self.cfg.upright_lean)
 
     # --- rewards
 

@@ -1,0 +1,121 @@
+"""The CPU training aids (LeggedConfig.restart_from_standing and .assist):
+what they do, and that evaluation never gets them."""
+
+import math
+
+import numpy as np
+import pytest
+
+from skoop.envs import make_task, task_config
+
+
+def stand_dance(n=4, **env):
+    cfg = task_config("stand-dance")
+    cfg.num_envs = n
+    for key, value in env.items():
+        setattr(cfg, key, value)
+    return make_task("stand-dance", cfg)
+
+
+def stand_up(task, env, step=40):
+    """Put env `env` on its rear legs (body x axis near vertical), `step` steps into its episode."""
+    q, v = task.sim.qpos[[env]].copy(), task.sim.qvel[[env]]
+    half = -0.45 * math.pi / 2  # a pitch of -81 deg: the body x axis tilts up
+    q[0, 3:7] = [math.cos(half), 0.0, math.sin(half), 0.0]
+    q[0, 2] = 0.45
+    task.sim.set_state(np.array([env]), q, 0.0 * v)  # at rest
+    task._refresh()
+    task.episode_step[env] = step
+
+
+def test_a_restart_continues_a_copy_of_a_standing_env():
+    task = stand_dance(restart_from_standing=1.0)
+    stand_up(task, 0)
+    task.actions[0] = 0.3
+    task._handle_resets(np.array([1, 3]))
+    for env in (1, 3):
+        np.testing.assert_array_equal(task.sim.qpos[env], task.sim.qpos[0])
+        np.testing.assert_array_equal(task.actions[env], task.actions[0])
+        assert task.episode_step[env] == 40 and task.restarted[env]
+    # env 2 did not reset; a fresh reset clears the flag
+    assert not task.restarted[[0, 2]].any()
+    task.reset(np.array([1]))
+    assert not task.restarted[1] and task.episode_step[1] == 0
+
+
+def test_no_restart_without_a_standing_env_nor_in_evaluation():
+    task = stand_dance(restart_from_standing=1.0)
+    stand_up(task, 0, step=10)  # still within its first steps: no candidate
+    task._handle_resets(np.array([1]))
+    assert not task.restarted.any() and task.episode_step[1] == 0
+    evaluation = stand_dance(restart_from_standing=1.0, eval_mode=True)
+    stand_up(evaluation, 0)
+    evaluation._handle_resets(np.array([1]))
+    assert not evaluation.restarted.any()
+
+
+def test_the_log_keeps_the_length_of_normally_started_episodes_apart():
+    task = stand_dance(restart_from_standing=1.0)
+    stand_up(task, 0)
+    task._handle_resets(np.array([1]))
+    task.episode_step[:] = [0, 70, 20, 0]
+    log = task._handle_resets(np.array([1, 2]))
+    assert log["episode/length"] == 45.0
+    assert log["episode/length_normal_start"] == 20.0  # env 1 had restarted
+
+
+def test_restarts_are_refused_where_copies_are_not_valid_states():
+    cfg = task_config("push-door")
+    cfg.num_envs = 2
+    cfg.restart_from_standing = 0.5
+    with pytest.raises(ValueError, match="restart_from_standing must be 0"):
+        make_task("push-door", cfg)
+    with pytest.raises(ValueError, match=r"share of resets in \[0, 1\]"):
+        stand_dance(restart_from_standing=1.5)
+
+
+def test_the_assist_turns_the_trunk_toward_upright_and_fades_out():
+    task = stand_dance()
+    task.cfg.assist.kp, task.cfg.assist.kd, task.cfg.assist.decay_steps = 60.0, 10.0, 100
+    stand_up(task, 0)
+    task._assist()
+    torque = task.sim.xfrc_applied[0, task.base_id, 3:6].copy()
+    # x points up and a little back of the target [0.2, 0, 1]: the torque turns it forward (about +y)
+    assert torque[1] > 0 and abs(torque[0]) < 1e-9 and np.all(task.sim.xfrc_applied[0, task.base_id, :3] == 0)
+    assert task.assist_scale == 1.0
+    task.common_step = 50
+    task._assist()
+    np.testing.assert_allclose(task.sim.xfrc_applied[0, task.base_id, 3:6], 0.5 * torque, rtol=1e-12)
+    task.common_step = 100
+    task._assist()
+    assert task.assist_scale == 0.0 and np.all(task.sim.xfrc_applied == 0)
+
+
+def test_the_assist_holds_a_passive_robot_up():
+    """With zero actions, the assisted robots spend more of 2 s nearer upright."""
+    tilt = {}
+    for kp in (0.0, 60.0):
+        cfg = task_config("stand-dance")
+        cfg.num_envs, cfg.assist.kp, cfg.assist.kd = 8, kp, 10.0 if kp else 0.0
+        task = make_task("stand-dance", cfg)
+        zs = []
+        for _ in range(100):
+            task.step(np.zeros((8, 12)))
+            zs.append(task.body_x[:, 2])
+        tilt[kp] = float(np.mean(zs))
+    assert tilt[60.0] > tilt[0.0] + 0.2, tilt
+
+
+def test_evaluation_is_never_assisted():
+    cfg = task_config("stand-dance")
+    cfg.num_envs, cfg.eval_mode, cfg.assist.kp = 2, True, 60.0
+    task = make_task("stand-dance", cfg)
+    task.step(np.zeros((2, 12)))
+    assert task.assist_scale == 0.0 and np.all(task.sim.xfrc_applied == 0)
+
+
+def test_tasks_without_an_upright_direction_refuse_the_assist():
+    cfg = task_config("push-door")
+    cfg.num_envs, cfg.assist.kp = 2, 10.0
+    with pytest.raises(ValueError, match="declares no upright direction"):
+        make_task("push-door", cfg)

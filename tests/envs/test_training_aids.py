@@ -6,7 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from skoop.envs import make_task, task_config
+from skoop.envs import LeggedTask, make_task, task_config
+from skoop.envs.tasks.stand_dance import StandDance
+from skoop.robots import get_robot
 
 
 def stand_dance(n=4, **env):
@@ -64,12 +66,13 @@ def test_the_log_keeps_the_length_of_normally_started_episodes_apart():
     assert log["episode/length_normal_start"] == 20.0  # env 1 had restarted
 
 
-def test_restarts_are_refused_where_copies_are_not_valid_states():
-    cfg = task_config("push-door")
+@pytest.mark.parametrize("name", ["push-door", "walk-slope"])
+def test_restarts_are_refused_where_copies_are_not_valid_states(name):
+    cfg = task_config(name)
     cfg.num_envs = 2
     cfg.restart_from_standing = 0.5
     with pytest.raises(ValueError, match="restart_from_standing must be 0"):
-        make_task("push-door", cfg)
+        make_task(name, cfg)
     with pytest.raises(ValueError, match=r"share of resets in \[0, 1\]"):
         stand_dance(restart_from_standing=1.5)
 
@@ -115,7 +118,22 @@ def test_evaluation_is_never_assisted():
 
 
 def test_tasks_without_an_upright_direction_refuse_the_assist():
-    cfg = task_config("push-door")
+    class NoStance(StandDance):
+        upright_direction = LeggedTask.upright_direction
+
+    cfg = task_config("stand-dance")
     cfg.num_envs, cfg.assist.kp = 2, 10.0
     with pytest.raises(ValueError, match="declares no upright direction"):
-        make_task("push-door", cfg)
+        NoStance(cfg, get_robot("cyberdog2"))
+
+
+@pytest.mark.parametrize("name", ["walk-slope", "push-door"])
+def test_every_task_stands_toward_its_upright_reward(name):
+    """The assist's target is the direction the task's upright reward pays most for."""
+    cfg = task_config(name)
+    cfg.num_envs = 2
+    task = make_task(name, cfg)
+    u = task.upright_direction()
+    np.testing.assert_allclose(np.linalg.norm(u, axis=1), 1.0)
+    lean = cfg.upright_lean
+    np.testing.assert_allclose(u[:, 2] / np.hypot(u[:, 0], u[:, 1]), 1.0 / lean)

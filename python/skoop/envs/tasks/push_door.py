@@ -206,6 +206,9 @@ class PushDoor(LeggedTask):
 
     # --- rewards and terminations
 
+    def upright_direction(self) -> np.ndarray:
+        return R.upright_vector(self, self.cfg.upright_lean)
+
     def reward_terms(self):
         lean, after = self.cfg.upright_lean, self.cfg.move_after_steps
         return {

@@ -57,6 +57,7 @@ class WalkSlopeConfig(StandDanceConfig):
 
 class WalkSlope(StandDance):
     cfg: WalkSlopeConfig
+    restarts_supported = False  # each env's robot stands on its own ramp
 
     def build_scene(self, spec: mujoco.MjSpec) -> None:
         add_floor(spec)

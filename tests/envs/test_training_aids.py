@@ -77,36 +77,60 @@ def test_restarts_are_refused_where_copies_are_not_valid_states(name):
         stand_dance(restart_from_standing=1.5)
 
 
-def test_the_assist_turns_the_trunk_toward_upright_and_fades_out():
-    task = stand_dance()
-    task.cfg.assist.kp, task.cfg.assist.kd, task.cfg.assist.decay_steps = 60.0, 10.0, 100
+def assisted(n=4, **assist):
+    cfg = task_config("stand-dance")
+    cfg.num_envs, cfg.assist.kp, cfg.assist.kd = n, 60.0, 10.0
+    for key, value in assist.items():
+        setattr(cfg.assist, key, value)
+    return make_task("stand-dance", cfg)
+
+
+def test_the_assist_turns_a_standing_trunk_toward_upright_only():
+    task = assisted()
     stand_up(task, 0)
     task._assist()
     torque = task.sim.xfrc_applied[0, task.base_id, 3:6].copy()
     # x points up and a little back of the target [0.2, 0, 1]: the torque turns it forward (about +y)
     assert torque[1] > 0 and abs(torque[0]) < 1e-9 and np.all(task.sim.xfrc_applied[0, task.base_id, :3] == 0)
-    assert task.assist_scale == 1.0
-    task.common_step = 50
+    # the others lie on four legs, beyond the gate: rising is theirs to do
+    assert np.all(task.sim.xfrc_applied[1:] == 0)
+    task.assist_scale = 0.5
     task._assist()
     np.testing.assert_allclose(task.sim.xfrc_applied[0, task.base_id, 3:6], 0.5 * torque, rtol=1e-12)
-    task.common_step = 100
-    task._assist()
-    assert task.assist_scale == 0.0 and np.all(task.sim.xfrc_applied == 0)
 
 
-def test_the_assist_holds_a_passive_robot_up():
-    """With zero actions, the assisted robots spend more of 2 s nearer upright."""
-    tilt = {}
+def test_the_assist_scale_follows_the_episode_lengths():
+    task = assisted(step=0.1, every_steps=2)
+    assert task.assist_scale == 1.0
+    ends = np.array([0, 1])
+
+    def check(lengths, common_step):
+        task.episode_step[ends] = lengths
+        task.common_step = common_step
+        task._adapt_assist(ends)
+        return task.assist_scale
+
+    assert check([700, 500], 2) == pytest.approx(0.9)  # 60 % of the episode: lower
+    assert check([700, 500], 3) == pytest.approx(0.9)  # not a check step: only counted
+    assert check([100, 100], 4) == pytest.approx(0.9)  # 350 of 1 000 on average since the last check: keep
+    assert check([100, 100], 6) == pytest.approx(1.0)  # 10 %: raise
+    assert check([300, 400], 8) == pytest.approx(1.0)  # between the bounds: keep
+    state = task.training_state()
+    fresh = assisted(step=0.1, every_steps=2)
+    task.assist_scale = 0.3
+    fresh.load_training_state(task.training_state())
+    assert fresh.assist_scale == 0.3 and state["assist_scale"] == 1.0
+
+
+def test_the_assist_torque_reaches_the_physics():
+    """One control step from rest, standing: the assisted trunk turns forward (about +y) faster."""
+    rate = {}
     for kp in (0.0, 60.0):
-        cfg = task_config("stand-dance")
-        cfg.num_envs, cfg.assist.kp, cfg.assist.kd = 8, kp, 10.0 if kp else 0.0
-        task = make_task("stand-dance", cfg)
-        zs = []
-        for _ in range(100):
-            task.step(np.zeros((8, 12)))
-            zs.append(task.body_x[:, 2])
-        tilt[kp] = float(np.mean(zs))
-    assert tilt[60.0] > tilt[0.0] + 0.2, tilt
+        task = assisted(kp=kp, kd=0.0) if kp else stand_dance()
+        stand_up(task, 0)
+        task.step(np.zeros((4, 12)))
+        rate[kp] = task.base_ang_vel[0, 1]  # body frame; the body y axis stays the world's
+    assert rate[60.0] > rate[0.0] + 0.1, rate
 
 
 def test_evaluation_is_never_assisted():

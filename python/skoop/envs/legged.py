@@ -70,15 +70,22 @@ class RewardCurriculumConfig:
 class AssistConfig:
     """A CPU training aid, off in the paper's presets (it changes the dynamics,
     so it is a task change): a virtual PD torque on the trunk toward the
-    task's upright direction, faded linearly from full strength to 0 over
-    `decay_steps` env steps, so that balance is practised while falls are
-    still rare and the policy takes the load over gradually (the assistance
-    curriculum of Yu, Turk and Liu 2018, "Learning symmetric and low-energy
-    locomotion"). Evaluation never assists."""
+    task's upright direction while the trunk is near it, so that balance is
+    practised from the first iterations (the assistance curriculum of Yu, Turk
+    and Liu 2018, "Learning symmetric and low-energy locomotion"). Rising stays
+    the policy's own job. Its scale starts at 1 and adapts: every
+    `every_steps` env steps it falls by `step` while the episodes that ended
+    lasted more than `lower_above` x the episode length on average, and rises
+    by `step` while they lasted less than `raise_below` x. Evaluation never
+    assists."""
 
     kp: float = 0.0  # N m per unit sin(tilt) from the upright direction; 0: off
     kd: float = 0.0  # N m s/rad on the trunk's tilting rate (turning about the upright is free)
-    decay_steps: int = 19_200  # env steps to fade out (800 iterations of 24 steps)
+    gate_cos: float = 0.5  # assist only within acos(gate_cos) = 60 deg of upright
+    every_steps: int = 24  # one PPO iteration of the recipe
+    step: float = 0.02
+    lower_above: float = 0.5
+    raise_below: float = 0.25
 
 
 @dataclass
@@ -192,8 +199,8 @@ class LeggedTask:
         if cfg.restart_from_standing > 0 and not self.restarts_supported:
             raise ValueError(f"{type(self).__name__} has per-env objects or terrain: restart_from_standing must be 0")
         a = cfg.assist
-        if min(a.kp, a.kd) < 0 or a.decay_steps < 1:
-            raise ValueError(f"assist needs kp, kd >= 0 and decay_steps >= 1, got {a}")
+        if min(a.kp, a.kd) < 0 or a.every_steps < 1 or not 0 <= a.step <= 1 or not 0 <= a.raise_below <= a.lower_above <= 1:
+            raise ValueError(f"assist needs kp, kd >= 0, every_steps >= 1, step in [0, 1] and 0 <= raise_below <= lower_above <= 1, got {a}")
         if (a.kp or a.kd) and type(self).upright_direction is LeggedTask.upright_direction:
             raise ValueError(f"{type(self).__name__} declares no upright direction: assist.kp and assist.kd must be 0")
         self.cfg, self.robot = cfg, robot
@@ -384,6 +391,8 @@ class LeggedTask:
         self.prev_joint_pos = np.zeros((n, nj))
         self.episode_step = np.zeros(n, dtype=np.int64)
         self.restarted = np.zeros(n, dtype=bool)  # the episode continues a copied state
+        self.assist_scale = 1.0 if self._assist_on else 0.0
+        self._assist_ended = np.zeros(2)  # episodes ended and their steps since the last assist check
         self.gait_index = np.zeros(n)
         self.first_foot_pos = np.zeros((n, len(self.feet), 3))
         self.history = np.zeros((n, self.cfg.history, self.frame_layout.dim))
@@ -590,24 +599,33 @@ class LeggedTask:
         raise NotImplementedError
 
     @property
-    def assist_scale(self) -> float:
+    def _assist_on(self) -> bool:
+        return bool(self.cfg.assist.kp or self.cfg.assist.kd) and not self.cfg.eval_mode
+
+    def _adapt_assist(self, ids: np.ndarray) -> None:
+        """AssistConfig's rule, given the envs whose episodes end now."""
         a = self.cfg.assist
-        if self.cfg.eval_mode or not (a.kp or a.kd):
-            return 0.0
-        return max(0.0, 1.0 - self.common_step / a.decay_steps)
+        self._assist_ended += [len(ids), float(np.sum(self.episode_step[ids]))]
+        if self.common_step % a.every_steps or self._assist_ended[0] == 0:
+            return
+        share = self._assist_ended[1] / self._assist_ended[0] / self.max_episode_length
+        if share > a.lower_above:
+            self.assist_scale = max(0.0, self.assist_scale - a.step)
+        elif share < a.raise_below:
+            self.assist_scale = min(1.0, self.assist_scale + a.step)
+        self._assist_ended[:] = 0.0
 
     def _assist(self) -> None:
         """LeggedConfig.assist: the trunk torque for the coming control step (world frame)."""
-        scale = self.assist_scale
-        if scale == 0.0:
-            if self.cfg.assist.kp or self.cfg.assist.kd:
-                self.sim.xfrc_applied[:, self.base_id] = 0.0
+        if not self._assist_on:
             return
+        a = self.cfg.assist
         u = self.upright_direction()
         tilt = np.cross(self.body_x, u)  # about the axis that turns x toward u; |.| = sin(angle)
         w = rot.rotate(self.base_quat, self.base_ang_vel)
         w_tilt = w - np.sum(w * u, axis=1, keepdims=True) * u
-        self.sim.xfrc_applied[:, self.base_id, 3:6] = scale * (self.cfg.assist.kp * tilt - self.cfg.assist.kd * w_tilt)
+        near = np.sum(self.body_x * u, axis=1, keepdims=True) > a.gate_cos
+        self.sim.xfrc_applied[:, self.base_id, 3:6] = near * self.assist_scale * (a.kp * tilt - a.kd * w_tilt)
 
     def pre_reward_update(self) -> None:
         """Per-step task bookkeeping before rewards (commands, object state)."""
@@ -693,8 +711,10 @@ class LeggedTask:
             if self._curriculum_on and self.common_step % rc.every_steps == 0 and episode_reward > rc.threshold:
                 self.curriculum_scale = min(1.0, self.curriculum_scale + rc.step)
             log["curriculum/negative_reward_scale"] = self.curriculum_scale
-            if self.cfg.assist.kp or self.cfg.assist.kd:
+            if self._assist_on:
                 log["curriculum/assist_scale"] = self.assist_scale
+        if self._assist_on:
+            self._adapt_assist(ids)
         self.reset(ids)
         self._restart_from_standing(ids)
         return log
@@ -822,11 +842,12 @@ class LeggedTask:
     def training_state(self) -> dict:
         """What training has changed in the task (curricula, counters); episodes
         themselves restart on resume."""
-        return {"common_step": self.common_step, "curriculum_scale": self.curriculum_scale}
+        return {"common_step": self.common_step, "curriculum_scale": self.curriculum_scale, "assist_scale": self.assist_scale}
 
     def load_training_state(self, state: dict) -> None:
         self.common_step = int(state["common_step"])
         self.curriculum_scale = float(state["curriculum_scale"])
+        self.assist_scale = float(state.get("assist_scale", self.assist_scale))  # absent before the assist existed
 
     def mirror_world_points(self, p: np.ndarray) -> np.ndarray:
         """World points mirrored through the env's x-z plane (y -> -y about the origin)."""

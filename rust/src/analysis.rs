@@ -83,12 +83,27 @@ pub fn eigvals(a: &Matrix) -> Result<Vec<c64>> {
     check_square(a, "A")?;
     let scale = balancing_scale(a);
     let ev = scaled(a, scale).eigenvalues().map_err(evd_failed)?;
-    Ok(ev.into_iter().map(|l| l / scale).collect())
+    finite_eigenvalues(ev.into_iter().map(|l| l / scale).collect())
+}
+
+/// Eigenvalues within a rounding of f64::MAX may overflow when unscaled: an
+/// error then, not an infinity passed off as an eigenvalue.
+fn finite_eigenvalues(ev: Vec<c64>) -> Result<Vec<c64>> {
+    if ev.iter().all(|l| l.re.is_finite() && l.im.is_finite()) {
+        Ok(ev)
+    } else {
+        Err(Error::Numerical("an eigenvalue of A exceeds float64's range".into()))
+    }
 }
 
 /// max |lambda(A)|
 pub fn spectral_radius(a: &Matrix) -> Result<f64> {
-    Ok(eigvals(a)?.iter().map(|l| l.norm()).fold(0.0, f64::max))
+    let rho = eigvals(a)?.iter().map(|l| l.norm()).fold(0.0, f64::max);
+    if rho.is_finite() {
+        Ok(rho)
+    } else {
+        Err(Error::Numerical("the spectral radius of A exceeds float64's range".into()))
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -213,7 +228,7 @@ pub fn invariant_mode(a: &Matrix) -> Result<InvariantMode> {
     let n = a.rows;
     let scale = balancing_scale(a);
     let evd = scaled(a, scale).eigen().map_err(evd_failed)?;
-    let lambdas: Vec<c64> = (0..n).map(|i| evd.S()[i] / scale).collect();
+    let lambdas = finite_eigenvalues((0..n).map(|i| evd.S()[i] / scale).collect())?;
     let v = evd.U();
 
     let distance = |l: &c64| (l.norm() - 1.0).abs();

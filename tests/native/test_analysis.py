@@ -192,3 +192,11 @@ def test_singular_values_beyond_float64_are_an_error():
     b[1, 0] = 1.1e308
     with pytest.raises(_native.NumericalError, match="exceeds float64's range"):
         _native.controllability(a, b)
+
+
+@pytest.mark.parametrize("call", [_native.eigvals, _native.spectral_radius, _native.invariant_mode])
+def test_eigenvalues_that_overflow_when_unscaled_are_an_error(call):
+    """+-1.797e308 lie within a rounding of f64::MAX: refuse rather than return -inf."""
+    a = np.array([[0.0, 1.7976931348623155e308], [1.7976931348623157e308, 0.0]])
+    with pytest.raises(_native.NumericalError, match="exceeds float64's range"):
+        call(a)

@@ -121,7 +121,8 @@ for kind, args in ops:
         elif kind == "sample":
             batch_size, beta, seed = args
             w = b.sample(batch_size, beta, seed)["weights"]
-            assert np.all(np.isfinite(w)) and np.all(w > 0) and np.all(w <= 1), w
+            # normalised by their maximum; a large beta may underflow float32 to 0, never to NaN
+            assert np.all(np.isfinite(w)) and np.all(w >= 0) and w.max() == 1, w
         else:
             restored = SequenceReplay.from_state_dict(b.state_dict())
             assert len(restored) == len(b) and restored.total_priority == b.total_priority

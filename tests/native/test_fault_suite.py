@@ -119,7 +119,7 @@ r = SequenceReplay.from_state_dict(b.state_dict())
 assert len(r) == len(b) and r.steps_added == b.steps_added
 if len(b):
     batch = b.sample(8, 1.0, 0)
-    assert np.all(np.isfinite(batch['weights'])) and np.all(batch['weights'] > 0) and np.all(batch['weights'] <= 1), batch['weights']
+    assert np.all(np.isfinite(batch['weights'])) and np.all(batch['weights'] >= 0) and batch['weights'].max() == 1, batch['weights']
     assert batch['states'].shape == (8, b.horizon + 1, b.state_dim)
 """
 
@@ -154,7 +154,7 @@ ENTRIES: dict[str, Entry] = {
         "b = SequenceReplay(40, 2, 3, 2, 2)\nfor k in range(5): b.add(np.full((2, 3), k, np.float32), np.ones((2, 2), np.float32), np.array([k == 0] * 2))",
         "batch = b.sample({batch_size}, {beta}, {seed})",
         {"batch_size": "4", "beta": "0.4", "seed": "1"},
-        REPLAY_OK + "assert np.all(np.isfinite(batch['weights'])) and np.all(batch['weights'] > 0), batch['weights']",
+        REPLAY_OK + "assert np.all(np.isfinite(batch['weights'])) and batch['weights'].max() == 1, batch['weights']",
     ),
     "SequenceReplay.update_priorities": (
         "b = SequenceReplay(40, 2, 3, 2, 2)\nfor k in range(5): b.add(np.full((2, 3), k, np.float32), np.ones((2, 2), np.float32), np.array([k == 0] * 2))\nids = b.sample(4, 0.4, 0)['ids']",

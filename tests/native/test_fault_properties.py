@@ -115,9 +115,9 @@ for kind, args in ops:
             starts = args
             b.add(np.ones((num_envs, state_dim), np.float32), np.ones((num_envs, action_dim), np.float32), starts)
         elif kind == "update":
-            fraction, losses = args
-            ids = b.sample(len(losses), 1.0, 0)["ids"] if len(b) else np.zeros(len(losses), np.int64)
-            b.update_priorities(ids, losses)
+            losses = args  # for windows just sampled (none to update in an empty buffer)
+            if len(b):
+                b.update_priorities(b.sample(len(losses), 1.0, 0)["ids"], losses)
         elif kind == "sample":
             batch_size, beta, seed = args
             w = b.sample(batch_size, beta, seed)["weights"]
@@ -138,7 +138,7 @@ for kind, args in ops:
 
 def replay_ops(num_envs):
     add = st.tuples(st.just("add"), st.lists(st.booleans(), min_size=num_envs, max_size=num_envs).map(lambda s: np.array(s)))
-    update = st.tuples(st.just("update"), st.tuples(st.just(0), st.lists(priority, min_size=1, max_size=5).map(np.array)))
+    update = st.tuples(st.just("update"), st.lists(priority, min_size=1, max_size=5).map(np.array))
     sample = st.tuples(st.just("sample"), st.tuples(st.integers(1, 20), st.one_of(st.floats(0, 10), any_float), st.integers(0, 2**64 - 1)))
     restore = st.tuples(st.just("restore"), st.none())
     return st.lists(st.one_of(add, add, update, sample, restore), min_size=1, max_size=25)
@@ -171,6 +171,7 @@ def test_sequence_replay_keeps_its_windows_and_its_word(sandbox, history):
     slots = kwargs["capacity"] // kwargs["num_envs"]
     labels: list[list[int]] = [[] for _ in range(kwargs["num_envs"])]
     episode = [-1] * kwargs["num_envs"]
+    windows_before, total_before = 0, 0.0
     for (kind, args), (_, error, length, total, newcomer) in zip(ops, result):
         if error is not None:
             assert error in ALLOWED, f"{kind} raised {error}"
@@ -180,14 +181,20 @@ def test_sequence_replay_keeps_its_windows_and_its_word(sandbox, history):
                 # an env's first step starts an episode whatever the flag says
                 episode[e] += 1 if (start or not labels[e]) else 0
                 labels[e].append(episode[e])
-        elif kind == "update" and error is None:
-            assert np.all(np.isfinite(args[1]) & (args[1] >= 0)), f"losses {args[1]} were accepted"
+        elif kind == "update" and windows_before:
+            valid = bool(np.all(np.isfinite(args) & (args >= 0)))
+            with np.errstate(all="ignore"):
+                # priorities (loss + eps)^alpha far from float64's limit, all of them together
+                tame = valid and np.all((args + kwargs["eps"]) ** kwargs["alpha"] * kwargs["capacity"] < 1e300) and total_before < 1e300
+            assert error is None or not tame, f"losses {args} were refused: {error}"
+            assert error is not None or valid, f"losses {args} were accepted"
         elif kind == "sample" and error is None:
             assert np.isfinite(args[1]) and args[1] >= 0, f"beta {args[1]} was accepted"
         assert kind != "restore" or error is None, f"the buffer could not restore itself: {error}"
         assert length == model_len(labels, slots, kwargs["horizon"])
         assert np.isfinite(total) and total >= 0 and (total > 0) == (length > 0)
         assert np.isfinite(newcomer) and newcomer > 0
+        windows_before, total_before = length, total
 
 
 # --- Representation against numpy

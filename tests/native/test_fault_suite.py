@@ -257,10 +257,13 @@ def judge(outcome) -> None:
 
 @pytest.mark.parametrize("entry, args", list(cases()))
 def test_hostile_argument(sandbox, entry, args):
-    setup, call, _valid, check = ENTRIES[entry]
+    setup, call, valid, check = ENTRIES[entry]
     code = f"{setup}\n{call.format(**args)}"
     outcome = sandbox.run(code)
     judge(outcome)
+    if args == valid:
+        # else every hostile case of the row would pass by raising for the setup's sake
+        assert outcome.returned, f"the valid call of the row fails: {outcome.describe()}"
     if outcome.returned:
         # what it returned, or the state it left, must hold up
         after = sandbox.run(f"{code}\n{check}")

@@ -1,5 +1,6 @@
 """Reward terms against hand-worked geometry (they are pure functions of the task's state)."""
 
+import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -36,3 +37,19 @@ def test_rear_air_counts_a_touch_of_at_least_1_newton():
     forces = {"RL_foot": 0.5, "RR_foot": 0.5, "RL_calf": 0.0, "RR_calf": 3.0}  # feet barely touching
     t = SimpleNamespace(rear_legs=("RL", "RR"), contact=lambda names, threshold: np.array([[forces[n] > threshold for n in names]]))
     assert rewards.rear_air(t) == pytest.approx([1 + 1])  # both feet airborne, and RR's calf down without its foot
+
+
+def test_tilt_rate_counts_tilting_near_upright_and_not_turning():
+    """On the rear legs (body x along world z), a spin about body x is a turn of the heading
+    (free), one about body z tips the robot over (its square counts); lying down, nothing counts."""
+    half = -math.pi / 4  # pitch -90 deg: body x to world z, body z to world -x
+    up = [math.cos(half), 0.0, math.sin(half), 0.0]
+
+    def task(quat, body_x, ang_vel):
+        return SimpleNamespace(base_quat=np.array([quat]), base_ang_vel=np.array([ang_vel], dtype=float), body_x=np.array([body_x], dtype=float), heading=np.zeros(1))
+
+    assert rewards.tilt_rate(task(up, [0, 0, 1], [2.0, 0.0, 0.0]), 0.0, 0.7) == pytest.approx([0.0], abs=1e-12)
+    assert rewards.tilt_rate(task(up, [0, 0, 1], [0.0, 0.0, 2.0]), 0.0, 0.7) == pytest.approx([4.0])
+    assert rewards.tilt_rate(task(up, [0, 0, 1], [0.0, 3.0, 0.0]), 0.0, 0.7) == pytest.approx([9.0])
+    lying = [1.0, 0.0, 0.0, 0.0]  # body x horizontal: cos 0 with [0, 0, 1], outside the gate
+    assert rewards.tilt_rate(task(lying, [1, 0, 0], [0.0, 3.0, 0.0]), 0.0, 0.7) == pytest.approx([0.0])

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from skoop.envs.rotations import wrap_to_pi
+from skoop.envs.rotations import rotate, wrap_to_pi
 
 if TYPE_CHECKING:
     from skoop.envs.legged import LeggedTask
@@ -78,6 +78,14 @@ def tracking_ang_vel(t: LeggedTask, lean: float) -> np.ndarray:
 
 def upright(t: LeggedTask, lean: float) -> np.ndarray:
     return (0.5 * upright_cos(t, lean) + 0.5) ** 2
+
+
+def tilt_rate(t: LeggedTask, lean: float, gate_cos: float) -> np.ndarray:
+    """Squared rate at which the body tilts (world-horizontal angular velocity),
+    counted within acos(gate_cos) of the upright direction only, so that rising
+    stays free and stopping at the top is what it asks for. Not in the paper."""
+    w = rotate(t.base_quat, t.base_ang_vel)
+    return np.sum(w[:, :2] ** 2, axis=1) * (upright_cos(t, lean) > gate_cos)
 
 
 def lift_up_linear(t: LeggedTask, relative_to_feet: bool = True) -> np.ndarray:

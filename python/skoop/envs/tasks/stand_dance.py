@@ -26,6 +26,9 @@ class StandDanceRewards(PenaltyWeights):
     tracking_ang_vel: float = 0.5
     upright: float = 1.2
     lift_up_linear: float = 0.8
+    # not in the paper (a named task change, off in its presets): a penalty on
+    # tilting near upright, for learning balance at CPU scale (README "What was tried")
+    tilt_rate: float = 0.0
 
 
 @dataclass
@@ -33,6 +36,7 @@ class StandDanceConfig(LeggedConfig):
     rewards: StandDanceRewards = field(default_factory=StandDanceRewards)
     commands: CommandConfig = field(default_factory=CommandConfig)
     upright_lean: float = 0.2  # the body x axis should point along [0.2, 0, 1]
+    tilt_rate_gate_cos: float = 0.7  # tilt_rate counts within ~45 deg of upright
 
     def mirrored(self) -> StandDanceConfig:
         """The mirrored task: fixed commands mirrored (v_y and the heading offset
@@ -82,6 +86,7 @@ class StandDance(LeggedTask):
             "tracking_ang_vel": lambda: R.tracking_ang_vel(self, lean),
             "upright": lambda: R.upright(self, lean),
             "lift_up_linear": lambda: R.lift_up_linear(self),
+            "tilt_rate": lambda: R.tilt_rate(self, lean, self.cfg.tilt_rate_gate_cos),
             **self.penalty_terms(PENALISED),
         }
 

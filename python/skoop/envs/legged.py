@@ -702,10 +702,11 @@ class LeggedTask:
                     # one flag per ended episode: the logger's mean over the iteration is the
                     # share of its ended episodes each term ended (Isaac Lab's Episode_Termination)
                     log[f"termination/{key.removeprefix('ended_by_')}"] = fired
-            fresh = ~self.restarted[ids]
-            if self.cfg.restart_from_standing > 0 and fresh.any():
-                # the task's own measure: episodes that began lying down, as evaluation's do
-                log["episode/length_normal_start"] = float(np.mean(self.episode_step[ids][fresh]))
+            if self.cfg.restart_from_standing > 0:
+                fresh = ~self.restarted[ids]
+                if fresh.any():
+                    # the task's own measure: episodes that began lying down, as evaluation's do
+                    log["episode/length_normal_start"] = float(np.mean(self.episode_step[ids][fresh]))
             self.update_curricula(ids, log)
             rc = self.cfg.reward_curriculum
             if self._curriculum_on and self.common_step % rc.every_steps == 0 and episode_reward > rc.threshold:

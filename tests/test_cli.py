@@ -45,7 +45,18 @@ def test_unknown_command_is_a_usage_error(capsys):
 
 def test_console_script_is_on_path():
     done = subprocess.run(["skoop", "--help"], capture_output=True, text=True, check=True)
-    for command in ("train", "export", "eval", "analyze", "sim2sim", "sweep", "report", "play", "bench", "check-symmetry"):
+    for command in (
+        "train",
+        "export",
+        "eval",
+        "analyze",
+        "sim2sim",
+        "sweep",
+        "report",
+        "play",
+        "bench",
+        "check-symmetry",
+    ):
         assert command in done.stdout, command
 
 
@@ -69,8 +80,6 @@ def test_module_entry_point():
     assert done.returncode == 0, done.stderr
 
 
-
-
 def test_train_then_export(tmp_path, capsys):
     run = tmp_path / "run"
     assert cli.main(["train", "--iterations", "2", "--num-envs", "8", "--run-dir", str(run), *TINY]) == 0
@@ -87,10 +96,15 @@ def test_a_paper_preset_applies_before_overrides(tmp_path):
 
     preset = Path(__file__).resolve().parents[1] / "configs" / "paper" / "stand-dance.yaml"
     run = tmp_path / "run"
-    assert cli.main(["train", "--config", str(preset), "--run-dir", str(run), "--iterations", "1", "num_envs=8", *TINY]) == 0
+    assert (
+        cli.main(["train", "--config", str(preset), "--run-dir", str(run), "--iterations", "1", "num_envs=8", *TINY])
+        == 0
+    )
     resolved = yaml.safe_load((run / "config.yaml").read_text())
     assert resolved["num_envs"] == 8 and resolved["iterations"] == 1  # command line wins
-    assert resolved["env"]["reward_curriculum"]["initial"] == 0.6 and resolved["save_interval"] == 300  # from the preset
+    assert (
+        resolved["env"]["reward_curriculum"]["initial"] == 0.6 and resolved["save_interval"] == 300
+    )  # from the preset
 
 
 def test_train_rejects_bad_input_clearly(capsys):
@@ -167,7 +181,10 @@ def test_an_unknown_option_between_settings_is_still_refused(capsys):
     assert e.value.code == 2 and "unrecognized arguments: --bogus" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("text, match", [("a: [1", "is not valid YAML"), ("- 1\n", "found a value of type list"), ("3\n", "found a value of type int")])
+@pytest.mark.parametrize(
+    "text, match",
+    [("a: [1", "is not valid YAML"), ("- 1\n", "found a value of type list"), ("3\n", "found a value of type int")],
+)
 def test_a_bad_config_preset_is_a_one_line_error(tmp_path, capsys, text, match):
     preset = tmp_path / "preset.yaml"
     preset.write_text(text)

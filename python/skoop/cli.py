@@ -82,9 +82,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     from skoop.rl.train import load_config, train
 
     if args.resume:
-        fixed = [f"--{flag.replace('_', '-')}" for flag in ("task", "algo", "num_envs", "seed", "run_dir", "config") if getattr(args, flag) is not None]
+        fixed = [
+            f"--{flag.replace('_', '-')}"
+            for flag in ("task", "algo", "num_envs", "seed", "run_dir", "config")
+            if getattr(args, flag) is not None
+        ]
         if fixed:
-            raise ValueError(f"{', '.join(fixed)} cannot change on --resume: the run's config.yaml fixes them (--iterations, --device and key=value can)")
+            raise ValueError(
+                f"{', '.join(fixed)} cannot change on --resume: the run's config.yaml fixes them (--iterations, --device and key=value can)"
+            )
         run_dir = Path(args.resume)
         cfg = load_config(run_dir)
         for flag in ("iterations", "device"):
@@ -142,7 +148,9 @@ def _real(minimum: float, inclusive: bool):
         except ValueError:
             raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
         if not math.isfinite(value) or value < minimum or (value == minimum and not inclusive):
-            raise argparse.ArgumentTypeError(f"must be a finite number {'>=' if inclusive else '>'} {minimum:g}, got {text}")
+            raise argparse.ArgumentTypeError(
+                f"must be a finite number {'>=' if inclusive else '>'} {minimum:g}, got {text}"
+            )
         return value
 
     return parse
@@ -173,8 +181,15 @@ def cmd_eval(args: argparse.Namespace) -> int:
     # with --json, stdout carries the JSON only
     say = (lambda m: print(m, file=sys.stderr, flush=True)) if args.json else print
     result = evaluate(
-        Path(args.run_dir), side=args.side, ood=args.ood, episodes=args.episodes, num_envs=args.num_envs,
-        seed=args.seed, overrides=args.overrides, gait_window=args.gait_window, progress=say,
+        Path(args.run_dir),
+        side=args.side,
+        ood=args.ood,
+        episodes=args.episodes,
+        num_envs=args.num_envs,
+        seed=args.seed,
+        overrides=args.overrides,
+        gait_window=args.gait_window,
+        progress=say,
     )
     if args.json:
         import json
@@ -200,7 +215,14 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 def cmd_sim2sim(args: argparse.Namespace) -> int:
     from skoop.eval.sim2sim import sim2sim, format_result
 
-    result = sim2sim(Path(args.run_dir), num_envs=args.num_envs, seconds=args.seconds, simulations=tuple(args.simulations), conditions=args.conditions, seed=args.seed)
+    result = sim2sim(
+        Path(args.run_dir),
+        num_envs=args.num_envs,
+        seconds=args.seconds,
+        simulations=tuple(args.simulations),
+        conditions=args.conditions,
+        seed=args.seed,
+    )
     print(format_result(result))
     return 0
 
@@ -224,7 +246,15 @@ def cmd_play(args: argparse.Namespace) -> int:
     from skoop.eval.play import RenderingUnavailable, play
 
     try:
-        path = play(Path(args.run_dir), side=args.side, video=Path(args.video) if args.video else None, seconds=args.seconds, width=args.width, height=args.height, seed=args.seed)
+        path = play(
+            Path(args.run_dir),
+            side=args.side,
+            video=Path(args.video) if args.video else None,
+            seconds=args.seconds,
+            width=args.width,
+            height=args.height,
+            seed=args.seed,
+        )
     except RenderingUnavailable as e:
         print(f"skoop play: {e}", file=sys.stderr)
         return 2
@@ -247,12 +277,24 @@ def build_parser() -> argparse.ArgumentParser:
         " train: seconds per iteration of ppo, ppo-eqic, skoop",
     )
     p.add_argument("--quick", action="store_true", help="small sizes (seconds instead of a minute)")
-    p.add_argument("--threads", type=_at_least(0), default=0, help="threads (native, env: default all cores; nn: torch threads, default 1)")
+    p.add_argument(
+        "--threads",
+        type=_at_least(0),
+        default=0,
+        help="threads (native, env: default all cores; nn: torch threads, default 1)",
+    )
     p.add_argument("--seed", type=_at_least(0), default=0)
-    p.add_argument("--num-envs", type=_at_least(1), dest="num_envs", help="native, env, train: the number of envs (train default 256)")
+    p.add_argument(
+        "--num-envs",
+        type=_at_least(1),
+        dest="num_envs",
+        help="native, env, train: the number of envs (train default 256)",
+    )
     p.add_argument("--iterations", type=_at_least(1), help="train: timed rounds (default 6)")
     p.add_argument("--device", help="train: the policy's and learner's device, cpu or cuda (default cpu)")
-    p.add_argument("--config", metavar="YAML", help="train: a preset applied to every variant, e.g. configs/cpu/stand-dance.yaml")
+    p.add_argument(
+        "--config", metavar="YAML", help="train: a preset applied to every variant, e.g. configs/cpu/stand-dance.yaml"
+    )
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)
 
@@ -264,9 +306,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_at_least(0))
     p.add_argument("--device", help="cpu or cuda: the policy and learner; physics stays on CPU threads")
     p.add_argument("--run-dir", dest="run_dir", help="default: runs/<task>/<algo>/<time>")
-    p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its latest checkpoint (its config.yaml fixes task, algo, envs and seed)")
-    p.add_argument("--config", metavar="YAML", help="a preset from configs/ (its settings apply before key=value overrides)")
-    p.add_argument("overrides", nargs="*", metavar="key=value", help="any setting, e.g. ppo.learning_rate=3e-4 env.randomization.enabled=false")
+    p.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        help="continue a run from its latest checkpoint (its config.yaml fixes task, algo, envs and seed)",
+    )
+    p.add_argument(
+        "--config", metavar="YAML", help="a preset from configs/ (its settings apply before key=value overrides)"
+    )
+    p.add_argument(
+        "overrides",
+        nargs="*",
+        metavar="key=value",
+        help="any setting, e.g. ppo.learning_rate=3e-4 env.randomization.enabled=false",
+    )
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("export", help="the trained actor as ONNX (plain layers, mean action) plus its I/O description")
@@ -274,19 +327,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output directory (default RUN_DIR/exported)")
     p.set_defaults(func=cmd_export)
 
-    p = sub.add_parser("eval", help="evaluate a run: success, TTC, CoT, SI (push-door); return, tracking, gait (others)")
+    p = sub.add_parser(
+        "eval", help="evaluate a run: success, TTC, CoT, SI (push-door); return, tracking, gait (others)"
+    )
     p.add_argument("run_dir", metavar="RUN_DIR")
-    p.add_argument("--side", default="both", choices=["right", "left", "both"], help="the training task (right door / right turn), its mirror, or both (default; gives the SI)")
+    p.add_argument(
+        "--side",
+        default="both",
+        choices=["right", "left", "both"],
+        help="the training task (right door / right turn), its mirror, or both (default; gives the SI)",
+    )
     p.add_argument("--ood", action="store_true", help="initial roll, pitch and yaw each + U(+-15 deg)")
-    p.add_argument("--episodes", type=_at_least(1), default=64, help="episodes per side (rounded up to a multiple of the envs)")
+    p.add_argument(
+        "--episodes", type=_at_least(1), default=64, help="episodes per side (rounded up to a multiple of the envs)"
+    )
     p.add_argument("--num-envs", type=_at_least(1), default=32, dest="num_envs")
     p.add_argument("--seed", type=_at_least(0), default=0)
-    p.add_argument("--gait-window", type=_pair, dest="gait_window", metavar="START,END", help="stand-dance steady-state window in steps (default: the reference's)")
+    p.add_argument(
+        "--gait-window",
+        type=_pair,
+        dest="gait_window",
+        metavar="START,END",
+        help="stand-dance steady-state window in steps (default: the reference's)",
+    )
     p.add_argument("--json", action="store_true", help="print the full result as JSON")
-    p.add_argument("overrides", nargs="*", metavar="key=value", help="settings of the evaluation env, e.g. env.episode_length_s=40")
+    p.add_argument(
+        "overrides", nargs="*", metavar="key=value", help="settings of the evaluation env, e.g. env.episode_length_s=40"
+    )
     p.set_defaults(func=cmd_eval)
 
-    p = sub.add_parser("analyze", help="the Koopman model: spectrum, controllability, prediction errors, invariant-mode ablation")
+    p = sub.add_parser(
+        "analyze", help="the Koopman model: spectrum, controllability, prediction errors, invariant-mode ablation"
+    )
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--episodes", type=_at_least(1), default=16, help="episodes recorded per side")
     p.add_argument("--num-envs", type=_at_least(1), default=16, dest="num_envs")
@@ -297,7 +369,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sim2sim", help="command-tracking robustness grid in the training and a different simulation")
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--num-envs", type=_at_least(1), default=16, dest="num_envs")
-    p.add_argument("--seconds", type=_real(0, inclusive=False), default=40.0, help="episode length (the heading turns every 10 s)")
+    p.add_argument(
+        "--seconds", type=_real(0, inclusive=False), default=40.0, help="episode length (the heading turns every 10 s)"
+    )
     p.add_argument("--simulations", type=_list(str), default=["training", "different"], help="training,different")
     p.add_argument("--conditions", type=_list(str), help="a subset of the grid, e.g. 'nominal,friction 0.4'")
     p.add_argument("--seed", type=_at_least(0), default=0)
@@ -321,7 +395,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("play", help="render a rollout of the policy to MP4 or GIF (offscreen OpenGL)")
     p.add_argument("run_dir", metavar="RUN_DIR")
-    p.add_argument("--side", default="right", choices=["right", "left", "both"], help="both: the task and its mirror side by side")
+    p.add_argument(
+        "--side", default="right", choices=["right", "left", "both"], help="both: the task and its mirror side by side"
+    )
     p.add_argument("--video", help="output .mp4 or .gif (default RUN_DIR/eval/play_<side>.mp4)")
     p.add_argument("--seconds", type=_real(0, inclusive=False), default=10.0)
     p.add_argument("--width", type=_at_least(16), default=640)

@@ -24,7 +24,9 @@ def test_run_reports_ratios_phases_and_the_ceiling():
 
 def test_a_preset_reaches_every_variant(monkeypatch):
     """--config's settings are what the benchmarked runners run with."""
-    sizes = bench_train.Sizes(num_envs=8, iterations=1, tiny_networks=True, preset=("ppo.num_learning_epochs=2", "save_interval=7"))
+    sizes = bench_train.Sizes(
+        num_envs=8, iterations=1, tiny_networks=True, preset=("ppo.num_learning_epochs=2", "save_interval=7")
+    )
     seen = []
     real = bench_train.build
 

@@ -37,7 +37,12 @@ def test_outcomes_of_ending_episodes():
 
 
 def test_power_is_summed_over_the_episode():
-    task = make_task("stand-dance", small("stand-dance", randomization=dataclasses.replace(task_config("stand-dance").randomization, enabled=False)))
+    task = make_task(
+        "stand-dance",
+        small(
+            "stand-dance", randomization=dataclasses.replace(task_config("stand-dance").randomization, enabled=False)
+        ),
+    )
     expected = np.zeros(4)
     for _ in range(5):
         task.step(np.zeros((4, task.nj)))
@@ -73,7 +78,9 @@ def test_mirrored_configurations():
 
 
 def test_fixed_commands_turn_by_the_offset_at_every_resample():
-    cmd = HeadingCommands(CommandConfig(fixed=(0.0, 0.0, math.pi / 2), resample_s=1.0), 1, 0.5, np.random.default_rng(0))
+    cmd = HeadingCommands(
+        CommandConfig(fixed=(0.0, 0.0, math.pi / 2), resample_s=1.0), 1, 0.5, np.random.default_rng(0)
+    )
     heading = np.array([0.3])
     cmd.sample(np.array([0]), heading)
     assert cmd.values[0, 2] == pytest.approx(0.3 + math.pi / 2)
@@ -83,10 +90,17 @@ def test_fixed_commands_turn_by_the_offset_at_every_resample():
 
 
 def test_physics_overrides():
-    cfg = small("stand-dance", physics=PhysicsConfig(timestep=0.002, integrator="RK4", cone="elliptic", solver="CG", iterations=30))
+    cfg = small(
+        "stand-dance",
+        physics=PhysicsConfig(timestep=0.002, integrator="RK4", cone="elliptic", solver="CG", iterations=30),
+    )
     m = make_task("stand-dance", cfg).model
     assert m.opt.timestep == 0.002 and m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
-    assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and m.opt.solver == mujoco.mjtSolver.mjSOL_CG and m.opt.iterations == 30
+    assert (
+        m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        and m.opt.solver == mujoco.mjtSolver.mjSOL_CG
+        and m.opt.iterations == 30
+    )
     with pytest.raises(ValueError, match="physics.integrator='Verlet'"):
         make_task("stand-dance", small("stand-dance", physics=PhysicsConfig(integrator="Verlet")))
     with pytest.raises(ValueError, match="physics.timestep must be positive"):

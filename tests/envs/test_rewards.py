@@ -12,10 +12,13 @@ from skoop.envs import rewards
 def feet_task(foot_pos, first_foot_pos, episode_step, ground=0.0):
     foot_pos = np.array([foot_pos], dtype=float)
     return SimpleNamespace(
-        front_ids=np.array([0, 1]), rear_ids=np.array([2, 3]),  # FL, FR, RL, RR
-        foot_pos=foot_pos, first_foot_pos=np.array([first_foot_pos], dtype=float),
+        front_ids=np.array([0, 1]),
+        rear_ids=np.array([2, 3]),  # FL, FR, RL, RR
+        foot_pos=foot_pos,
+        first_foot_pos=np.array([first_foot_pos], dtype=float),
         foot_height=foot_pos[..., 2] - ground,  # flat ground at height `ground`, as LeggedTask._refresh has it
-        episode_step=np.array([episode_step]), cfg=SimpleNamespace(allow_contact_steps=30),
+        episode_step=np.array([episode_step]),
+        cfg=SimpleNamespace(allow_contact_steps=30),
     )
 
 
@@ -35,7 +38,9 @@ def test_foot_shift_averages_the_rear_distance_and_the_front_drift(ground):
 
 def test_rear_air_counts_a_touch_of_at_least_1_newton():
     forces = {"RL_foot": 0.5, "RR_foot": 0.5, "RL_calf": 0.0, "RR_calf": 3.0}  # feet barely touching
-    t = SimpleNamespace(rear_legs=("RL", "RR"), contact=lambda names, threshold: np.array([[forces[n] > threshold for n in names]]))
+    t = SimpleNamespace(
+        rear_legs=("RL", "RR"), contact=lambda names, threshold: np.array([[forces[n] > threshold for n in names]])
+    )
     assert rewards.rear_air(t) == pytest.approx([1 + 1])  # both feet airborne, and RR's calf down without its foot
 
 
@@ -46,7 +51,12 @@ def test_tilt_rate_counts_tilting_near_upright_and_not_turning():
     up = [math.cos(half), 0.0, math.sin(half), 0.0]
 
     def task(quat, body_x, ang_vel):
-        return SimpleNamespace(base_quat=np.array([quat]), base_ang_vel=np.array([ang_vel], dtype=float), body_x=np.array([body_x], dtype=float), heading=np.zeros(1))
+        return SimpleNamespace(
+            base_quat=np.array([quat]),
+            base_ang_vel=np.array([ang_vel], dtype=float),
+            body_x=np.array([body_x], dtype=float),
+            heading=np.zeros(1),
+        )
 
     assert rewards.tilt_rate(task(up, [0, 0, 1], [2.0, 0.0, 0.0]), 0.0, 0.7) == pytest.approx([0.0], abs=1e-12)
     assert rewards.tilt_rate(task(up, [0, 0, 1], [0.0, 0.0, 2.0]), 0.0, 0.7) == pytest.approx([4.0])

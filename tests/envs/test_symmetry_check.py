@@ -19,7 +19,12 @@ TASKS = sorted(ALL_TASKS)
 
 def check_cfg(name, pairs=6):
     cfg = task_config(name)
-    return dataclasses.replace(cfg, num_envs=2 * pairs, push_velocity=0.0, randomization=dataclasses.replace(cfg.randomization, observation_noise=False))
+    return dataclasses.replace(
+        cfg,
+        num_envs=2 * pairs,
+        push_velocity=0.0,
+        randomization=dataclasses.replace(cfg.randomization, observation_noise=False),
+    )
 
 
 @pytest.mark.parametrize("task", TASKS)

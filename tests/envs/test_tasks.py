@@ -20,7 +20,11 @@ def test_200_random_steps(name):
     task = make_task(name, small(name))
     rng = np.random.default_rng(0)
     dims = {k: v.shape[1] for k, v in task.last_obs.items()}
-    assert dims == {"policy": task.policy_layout.dim, "privileged": task.privileged_layout.dim, "koopman": task.frame_layout.dim}
+    assert dims == {
+        "policy": task.policy_layout.dim,
+        "privileged": task.privileged_layout.dim,
+        "koopman": task.frame_layout.dim,
+    }
     resets, logs = 0, []
     for _ in range(200):
         obs, rew, done, time_out, log = task.step(rng.uniform(-1, 1, (8, task.nj)))
@@ -177,7 +181,11 @@ def test_the_log_says_which_termination_ended_each_episode(name):
         if not done.any():
             continue
         fin = task.finished
-        flags = {k.removeprefix("ended_by_"): v for k, v in fin.items() if k.startswith("ended_by_") and not k.startswith("ended_by_contact_")}
+        flags = {
+            k.removeprefix("ended_by_"): v
+            for k, v in fin.items()
+            if k.startswith("ended_by_") and not k.startswith("ended_by_contact_")
+        }
         assert set(flags) == set(task.termination_terms()) | {"time_out"}
         fired = np.stack(list(flags.values()))
         assert np.all(fired.any(axis=0)), "every ended episode names at least one reason"

@@ -68,10 +68,21 @@ def test_stand_dance_gait_metrics_come_from_the_recorded_traces(runs):
         complete = saved["complete"]
         assert gait["envs"] == len(complete) > 0
         joints = [str(j) for j in saved["joints"]]
-        expected = np.mean([
-            np.mean([metrics.phase_mae(saved["traces"][e, :25, joints.index(f"RL_{j}")], saved["traces"][e, :25, joints.index(f"RR_{j}")], 10) for e in complete])
-            for j in ("thigh", "calf")
-        ])
+        expected = np.mean(
+            [
+                np.mean(
+                    [
+                        metrics.phase_mae(
+                            saved["traces"][e, :25, joints.index(f"RL_{j}")],
+                            saved["traces"][e, :25, joints.index(f"RR_{j}")],
+                            10,
+                        )
+                        for e in complete
+                    ]
+                )
+                for j in ("thigh", "calf")
+            ]
+        )
         assert gait["phase_mae"] == pytest.approx(expected)
         assert (run / "eval" / f"joint_angles_{side}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert math.isfinite(r["sides"][side]["tracking_mse_w_z"])
@@ -105,7 +116,9 @@ def test_recorded_angles_are_the_states_each_step_starts_from(runs):
     """Against the task's own joint angles, and a window that ends exactly at
     an episode's last step (the reference's [600, 1000) with 1000-step episodes)."""
     run = load_run(runs["stand-dance"][0])
-    cfg = eval_env_config(run.cfg, 3, 0, overrides=["env.episode_length_s=0.2", "env.allow_contact_steps=100"])  # 10-step episodes
+    cfg = eval_env_config(
+        run.cfg, 3, 0, overrides=["env.episode_length_s=0.2", "env.allow_contact_steps=100"]
+    )  # 10-step episodes
     rec = GaitRecorder.for_robot(get_robot("cyberdog2"), steps=10)
     seen = {}  # env 0's first episode: step -> joint angles
 
@@ -157,7 +170,9 @@ def test_summary_numbers_from_hand_made_outcomes():
     assert r["cost_of_transport_success_episodes"] == 2
     assert r["mean_return"] == 3.0 and r["mean_length_s"] == pytest.approx(250 * 0.02)
     # population spreads, as the shipped-run check's noise allowance reads them
-    assert r["std_return"] == pytest.approx(np.sqrt(2.0)) and r["std_length_s"] == pytest.approx(np.sqrt(10000.0) * 0.02)
+    assert r["std_return"] == pytest.approx(np.sqrt(2.0)) and r["std_length_s"] == pytest.approx(
+        np.sqrt(10000.0) * 0.02
+    )
     assert r["mean_door_angle"] == pytest.approx(1.14)
     # tracking errors are per step: each episode weighs by its length
     lengths = outcomes["length"]

@@ -22,7 +22,9 @@ def test_symmetry_index():
 def test_door_success_rule():
     third, near_open = math.pi / 3, math.pi / 2 - 0.1
     travel = np.array([2.5, 2.5, 1.0, 0.0, 2.5, 0.0, 2.0])
-    hinge = np.array([third + 0.01, third - 0.01, third + 0.01, near_open + 0.01, third + 0.01, near_open + 0.01, third + 0.05])
+    hinge = np.array(
+        [third + 0.01, third - 0.01, third + 0.01, near_open + 0.01, third + 0.01, near_open + 0.01, third + 0.05]
+    )
     length = np.array([200, 200, 200, 151, 150, 150, 200])
     # travel and hinge / hinge too small / travel too small / wide open / too short / too short / travel not > 2
     expected = [True, False, False, True, False, False, False]
@@ -58,7 +60,9 @@ def test_phase_mae_is_zero_for_legs_half_a_period_apart():
 
 def test_cost_of_transport():
     # 10 W for 2 s over 2 m with 10 kg: 20 J / (10 kg 9.81 m/s^2 2 m)
-    cot = metrics.cost_of_transport(np.array([10.0, 10.0]), np.array([2.0, 2.0]), np.array([10.0, 10.0]), np.array([2.0, 0.0]))
+    cot = metrics.cost_of_transport(
+        np.array([10.0, 10.0]), np.array([2.0, 2.0]), np.array([10.0, 10.0]), np.array([2.0, 0.0])
+    )
     assert cot[0] == pytest.approx(20.0 / (10.0 * 9.81 * 2.0))
     assert math.isnan(cot[1])  # no forward progress: undefined
 

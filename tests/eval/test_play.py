@@ -11,7 +11,13 @@ import numpy as np
 
 
 def play(*args, env=None):
-    return subprocess.run([sys.executable, "-m", "skoop.cli", "play", *map(str, args)], capture_output=True, text=True, timeout=600, env=env)
+    return subprocess.run(
+        [sys.executable, "-m", "skoop.cli", "play", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
 
 
 def test_renders_the_doors_to_mp4_and_gif(runs, tmp_path):
@@ -34,11 +40,20 @@ def test_renders_the_doors_to_mp4_and_gif(runs, tmp_path):
     assert play(run, "--seconds", "0.2", "--width", "64", "--height", "48", "--video", right).returncode == 0
     with imageio.get_reader(right) as reader:
         alone = reader.get_data(0)
-    assert np.abs(both[:, :64, :3].astype(int) - alone[:, :, :3].astype(int)).mean() < 2  # GIF palettes may differ a little
+    assert (
+        np.abs(both[:, :64, :3].astype(int) - alone[:, :, :3].astype(int)).mean() < 2
+    )  # GIF palettes may differ a little
 
 
 def test_no_gl_backend_is_a_clear_error(runs, tmp_path):
-    res = play(runs["push-door"], "--seconds", "0.1", "--video", tmp_path / "x.mp4", env=os.environ | {"MUJOCO_GL": "nonexistent"})
+    res = play(
+        runs["push-door"],
+        "--seconds",
+        "0.1",
+        "--video",
+        tmp_path / "x.mp4",
+        env=os.environ | {"MUJOCO_GL": "nonexistent"},
+    )
     assert res.returncode == 2
     assert "no OpenGL backend" in res.stderr and "apt-get install" in res.stderr
 

@@ -25,7 +25,9 @@ def test_report_from_two_seeds(runs, tmp_path, capsys):
     assert f"{np.mean(finals):.3g} ± {np.std(finals):.2g}" in row
     assert "### Koopman model" in md and "### Gait" in md
     # the prediction table has a row per side, with mean ± std over the seeds
-    h_step = [json.loads((r / "eval" / "analyze.json").read_text())["prediction"]["left"]["state_h_step"] for r in seeds]
+    h_step = [
+        json.loads((r / "eval" / "analyze.json").read_text())["prediction"]["left"]["state_h_step"] for r in seeds
+    ]
     row = next(line for line in md.splitlines() if line.startswith("| skoop | left |"))
     assert row.split("|")[5].strip() == f"{np.mean(h_step):.3g} ± {np.std(h_step):.2g}"
     assert f"`skoop eval {seeds[1]}`" in md  # named as missing, not invented

@@ -12,7 +12,10 @@ from skoop.eval.sim2sim import CONDITIONS, simulation_overrides
 
 def test_grid_in_both_simulations(runs, capsys):
     run_dir = runs["stand-dance"][1]
-    assert main(["sim2sim", str(run_dir), "--num-envs", "2", "--seconds", "0.5", "--conditions", "nominal,friction 0.4"]) == 0
+    assert (
+        main(["sim2sim", str(run_dir), "--num-envs", "2", "--seconds", "0.5", "--conditions", "nominal,friction 0.4"])
+        == 0
+    )
     assert "different simulation" in capsys.readouterr().out
     r = json.loads((run_dir / "eval" / "sim2sim.json").read_text())
     for simulation in ("training", "different"):
@@ -30,11 +33,18 @@ def test_different_simulation_settings(runs):
     other = make_task("stand-dance", eval_env_config(run.cfg, 1, 0, overrides=simulation_overrides(run, "different")))
     assert other.model.opt.timestep == 0.002 and other.cfg.control.decimation == 10
     assert other.dt == pytest.approx(trained.dt)  # the policy still runs at 50 Hz
-    assert other.cfg.control.swing_lag_substeps * 0.002 == pytest.approx(trained.cfg.control.swing_lag_substeps * trained.model.opt.timestep)
-    assert (other.model.opt.integrator, other.model.opt.cone, other.model.opt.solver) != (
-        trained.model.opt.integrator, trained.model.opt.cone, trained.model.opt.solver
+    assert other.cfg.control.swing_lag_substeps * 0.002 == pytest.approx(
+        trained.cfg.control.swing_lag_substeps * trained.model.opt.timestep
     )
-    friction = make_task("stand-dance", eval_env_config(run.cfg, 1, 0, overrides=["env.randomization.enabled=false", *CONDITIONS["friction 0.4"]]))
+    assert (other.model.opt.integrator, other.model.opt.cone, other.model.opt.solver) != (
+        trained.model.opt.integrator,
+        trained.model.opt.cone,
+        trained.model.opt.solver,
+    )
+    friction = make_task(
+        "stand-dance",
+        eval_env_config(run.cfg, 1, 0, overrides=["env.randomization.enabled=false", *CONDITIONS["friction 0.4"]]),
+    )
     assert friction.friction.tolist() == [0.4]
 
 

@@ -37,13 +37,49 @@ def test_sweep_runs_resumes_and_skips(tmp_path, capsys):
 def test_a_failing_run_fails_the_sweep(tmp_path, capsys):
     # a setting that parses but cannot run: the child refuses it (its rollout storage would not fit)
     out = tmp_path / "sweep"
-    assert main(["sweep", "--task", "stand-dance", "--algos", "ppo", "--seeds", "0", "--iterations", "1", "--out", str(out), *TINY, "ppo.num_steps_per_env=100000000"]) == 1
+    assert (
+        main(
+            [
+                "sweep",
+                "--task",
+                "stand-dance",
+                "--algos",
+                "ppo",
+                "--seeds",
+                "0",
+                "--iterations",
+                "1",
+                "--out",
+                str(out),
+                *TINY,
+                "ppo.num_steps_per_env=100000000",
+            ]
+        )
+        == 1
+    )
     assert "FAILED" in capsys.readouterr().out
 
 
 def test_a_bad_setting_is_refused_before_any_run_starts(tmp_path, capsys):
     out = tmp_path / "sweep"
-    assert main(["sweep", "--task", "stand-dance", "--algos", "ppo", "--seeds", "0", "--out", str(out), *TINY, "ppo.learning_rate=oops"]) == 2
+    assert (
+        main(
+            [
+                "sweep",
+                "--task",
+                "stand-dance",
+                "--algos",
+                "ppo",
+                "--seeds",
+                "0",
+                "--out",
+                str(out),
+                *TINY,
+                "ppo.learning_rate=oops",
+            ]
+        )
+        == 2
+    )
     assert "ppo.learning_rate must be float" in capsys.readouterr().err and not out.exists()
 
 
@@ -65,7 +101,23 @@ def test_a_directory_of_another_run_is_refused(runs, tmp_path, capsys):
 def test_stopping_checkpoints_the_running_jobs(tmp_path, stop):
     """Ctrl-C in a terminal, or `kill` of a background sweep (SIGINT ignored)."""
     out = tmp_path / "sweep"
-    cmd = [sys.executable, "-m", "skoop.cli", "sweep", "--task", "stand-dance", "--algos", "ppo", "--seeds", "0", "--iterations", "100000", "--out", str(out), *TINY]
+    cmd = [
+        sys.executable,
+        "-m",
+        "skoop.cli",
+        "sweep",
+        "--task",
+        "stand-dance",
+        "--algos",
+        "ppo",
+        "--seeds",
+        "0",
+        "--iterations",
+        "100000",
+        "--out",
+        str(out),
+        *TINY,
+    ]
     background = ignore_sigint if stop == signal.SIGTERM else None
     sweep = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=background)
     log = out / "ppo" / "seed0" / "train.log"

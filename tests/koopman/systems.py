@@ -24,7 +24,9 @@ ACTION_REP = Rep.signed_perm(C2, {"sagittal": ([0], [-1])}, "action")
 
 def symmetric_step(s, u):
     """A C2-equivariant nonlinear system: f(rho s, rho u) = rho f(s, u) with rho = diag(1, -1), u -> -u."""
-    return np.stack([0.9 * s[:, 0] + 0.2 * s[:, 1] ** 2 - 0.1, 0.8 * s[:, 1] + 0.3 * u[:, 0] + 0.1 * s[:, 0] * s[:, 1]], 1)
+    return np.stack(
+        [0.9 * s[:, 0] + 0.2 * s[:, 1] ** 2 - 0.1, 0.8 * s[:, 1] + 0.3 * u[:, 0] + 0.1 * s[:, 0] * s[:, 1]], 1
+    )
 
 
 class Rollouts:

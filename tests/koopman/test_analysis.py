@@ -5,7 +5,14 @@ import pytest
 import torch
 
 from skoop import _native
-from skoop.koopman import RunningNormalizer, controllability, invariant_mode_ablation, prediction_errors, spectrum, windows
+from skoop.koopman import (
+    RunningNormalizer,
+    controllability,
+    invariant_mode_ablation,
+    prediction_errors,
+    spectrum,
+    windows,
+)
 from .test_losses import linear_model
 
 
@@ -34,7 +41,9 @@ def numpy_rollout(model, norm_stats, x, u, a=None):
     """z = E (x - mu) / sigma, rolled by A (or `a`) and B; returns the encoded
     states, the rolled latents (t = k..k+H) and the decoder in state units."""
     mean, std = norm_stats
-    e, d, a_model, b = (m.weight.detach().numpy() for m in (model.encoder, model.decoder, model.transition, model.control))
+    e, d, a_model, b = (
+        m.weight.detach().numpy() for m in (model.encoder, model.decoder, model.transition, model.control)
+    )
     a = a_model if a is None else a
     z = ((x - mean) / std) @ e.T
     rolled = [z[:, 0]]

@@ -12,7 +12,12 @@ from skoop.koopman import KoopmanModel, LossConfig, window_losses
 
 def linear_model(seed=0):
     g = torch.Generator().manual_seed(seed)
-    enc, dec, a, b = nn.Linear(3, 4, bias=False), nn.Linear(4, 3, bias=False), nn.Linear(4, 4, bias=False), nn.Linear(2, 4, bias=False)
+    enc, dec, a, b = (
+        nn.Linear(3, 4, bias=False),
+        nn.Linear(4, 3, bias=False),
+        nn.Linear(4, 4, bias=False),
+        nn.Linear(2, 4, bias=False),
+    )
     with torch.no_grad():
         for layer in (enc, dec, a, b):
             layer.weight.copy_(torch.randn(layer.weight.shape, generator=g, dtype=torch.float64) * 0.5)
@@ -50,4 +55,8 @@ def test_losses_match_the_equations(cfg):
 def test_reference_code_preset():
     ref = LossConfig.reference_code()
     assert ref.norm == "l2" and ref.w_lp == pytest.approx(0.1 * math.sqrt(3)) and (ref.w_sr, ref.w_sp) == (1.0, 1.0)
-    assert LossConfig().norm == "squared" and (LossConfig().w_lp, LossConfig().w_sr, LossConfig().w_sp) == (1.0, 1.0, 1.0)
+    assert LossConfig().norm == "squared" and (LossConfig().w_lp, LossConfig().w_sr, LossConfig().w_sp) == (
+        1.0,
+        1.0,
+        1.0,
+    )

@@ -18,7 +18,9 @@ def test_cdae_starts_at_identity_and_zero():
     np.testing.assert_array_equal(b, np.zeros((15, 2)))
     z = m.encode(torch.randn(7, 5))
     assert z.shape == (7, 15) and torch.all(z[:, 0] == 1.0), "first coordinate is the constant observable"
-    assert build_cdae(KoopmanConfig(hidden_dims=(8,), constant_observable=False), 5, 2).encode(torch.randn(3, 5)).shape == (3, 15)
+    assert build_cdae(KoopmanConfig(hidden_dims=(8,), constant_observable=False), 5, 2).encode(
+        torch.randn(3, 5)
+    ).shape == (3, 15)
 
 
 def test_forecast_is_the_closed_form_rollout():
@@ -70,7 +72,10 @@ def test_build_model_checks_its_inputs():
         build_model(KoopmanConfig(kind="ecdae"), 12, 12)
     with pytest.raises(SymmetryError, match="dimension"):
         build_model(KoopmanConfig(kind="ecdae"), 11, 12, JOINTS.rep(C2), JOINTS.rep(C2))
-    assert build_model(KoopmanConfig(kind="ecdae", hidden_dims=(8,)), 12, 12, JOINTS.rep(C2), JOINTS.rep(C2)).latent_rep is not None
+    assert (
+        build_model(KoopmanConfig(kind="ecdae", hidden_dims=(8,)), 12, 12, JOINTS.rep(C2), JOINTS.rep(C2)).latent_rep
+        is not None
+    )
     assert build_model(CFG, 4, 2).latent_rep is None
     with pytest.raises(SymmetryError, match="trivial"):
         sign_only = Rep.signed_perm(C2, {"sagittal": ([0], [-1])})

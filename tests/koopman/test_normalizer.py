@@ -62,7 +62,10 @@ def test_a_coordinate_that_never_varies_is_only_centred():
     mean, std = norm.statistics()
     np.testing.assert_allclose(std.numpy(), [1.0, 1.0, np.sqrt(1.0 + 1e-8)])
     # the flag's unseen value 0 and the constant's unseen value 1 stay one unit off
-    torch.testing.assert_close(norm(torch.tensor([[0.0, 1.0, 3.0]], dtype=torch.float64)), torch.tensor([[-1.0, 1.0, 0.0]], dtype=torch.float64))
+    torch.testing.assert_close(
+        norm(torch.tensor([[0.0, 1.0, 3.0]], dtype=torch.float64)),
+        torch.tensor([[-1.0, 1.0, 0.0]], dtype=torch.float64),
+    )
 
 
 def test_staged_batches_join_the_statistics_at_commit():
@@ -117,7 +120,9 @@ def test_a_state_saved_before_staging_existed_loads():
     norm.update(np.array([[1.0, 2.0], [3.0, 5.0]]))
     old = {k: v for k, v in norm.state_dict().items() if k != "_extra_state"}
     loaded = RunningNormalizer(2)
-    loaded.stage(np.array([[100.0, -100.0], [50.0, 20.0], [0.0, 3.0]]))  # staged before the load: replaced by nothing staged
+    loaded.stage(
+        np.array([[100.0, -100.0], [50.0, 20.0], [0.0, 3.0]])
+    )  # staged before the load: replaced by nothing staged
     loaded.load_state_dict(old)
     torch.testing.assert_close(loaded.statistics(), norm.statistics())
     assert loaded.staged_count == 0

@@ -14,7 +14,9 @@ def uniform(lo, hi, dim):
 
 def test_cdae_learns_a_lifted_linear_system_and_its_eigenvalues():
     torch.manual_seed(0)
-    cfg = KoopmanConfig(kind="cdae", hidden_dims=(64, 64), replay_capacity=64 * 200, batch_size=256, beta_anneal_iterations=100)
+    cfg = KoopmanConfig(
+        kind="cdae", hidden_dims=(64, 64), replay_capacity=64 * 200, batch_size=256, beta_anneal_iterations=100
+    )
     trainer = KoopmanTrainer(cfg, num_envs=64, state_dim=2, action_dim=1)
     sim = Rollouts(trainer, linear_step, lift, 64, 40, seed=0, init=uniform(-1, 1, 2), actions=uniform(-1, 1, 1))
     sim.step(200)  # warm-up fills the replay
@@ -38,10 +40,19 @@ def test_cdae_learns_a_lifted_linear_system_and_its_eigenvalues():
 
 def train_symmetric(kind):
     torch.manual_seed(0)
-    cfg = KoopmanConfig(kind=kind, hidden_dims=(32, 32), replay_capacity=32 * 100, batch_size=128, minibatches_per_iteration=4, beta_anneal_iterations=100)
+    cfg = KoopmanConfig(
+        kind=kind,
+        hidden_dims=(32, 32),
+        replay_capacity=32 * 100,
+        batch_size=128,
+        minibatches_per_iteration=4,
+        beta_anneal_iterations=100,
+    )
     trainer = KoopmanTrainer(cfg, 32, 2, 1, STATE_REP, ACTION_REP, dtype=torch.float64)
     # states and actions drawn asymmetrically: nothing in the data is mirrored
-    sim = Rollouts(trainer, symmetric_step, lambda s: s, 32, 30, seed=0, init=uniform(0, 1, 2), actions=uniform(-1, 0.5, 1))
+    sim = Rollouts(
+        trainer, symmetric_step, lambda s: s, 32, 30, seed=0, init=uniform(0, 1, 2), actions=uniform(-1, 0.5, 1)
+    )
     sim.step(120)
     wx, wu = windows(*sim.trajectory(), horizon=5)
     mx, mu = mirror_windows(wx, wu, STATE_REP, ACTION_REP)
@@ -49,8 +60,14 @@ def train_symmetric(kind):
     for it in range(40):
         if it % 10 == 0:
             e, m = (prediction_errors(trainer.model, trainer.normalizer, a, b) for a, b in [(wx, wu), (mx, mu)])
-            gaps.append(max(abs(e.reconstruction - m.reconstruction), abs(e.latent_one_step - m.latent_one_step),
-                            abs(e.state_h_step - m.state_h_step)) / e.state_h_step)
+            gaps.append(
+                max(
+                    abs(e.reconstruction - m.reconstruction),
+                    abs(e.latent_one_step - m.latent_one_step),
+                    abs(e.state_h_step - m.state_h_step),
+                )
+                / e.state_h_step
+            )
         sim.step()
         trainer.update(it)
     return gaps
@@ -66,7 +83,14 @@ def test_cdae_errors_on_mirrored_trajectories_differ():
 
 
 def labelled_trainer(num_envs=4, beta_anneal_iterations=100, **kw):
-    cfg = KoopmanConfig(hidden_dims=(8,), replay_capacity=num_envs * 30, batch_size=16, horizon=3, beta_anneal_iterations=beta_anneal_iterations, **kw)
+    cfg = KoopmanConfig(
+        hidden_dims=(8,),
+        replay_capacity=num_envs * 30,
+        batch_size=16,
+        horizon=3,
+        beta_anneal_iterations=beta_anneal_iterations,
+        **kw,
+    )
     return KoopmanTrainer(cfg, num_envs, 3, 1)
 
 
@@ -146,7 +170,9 @@ def test_update_before_warm_up_and_bad_state_raise():
         trainer.update(0)
     with pytest.raises(ValueError, match="format"):
         trainer.load_state_dict({"format": 99})
-    other = KoopmanTrainer(KoopmanConfig(hidden_dims=(8,), replay_capacity=5 * 30, horizon=3, beta_anneal_iterations=100), 5, 3, 1)
+    other = KoopmanTrainer(
+        KoopmanConfig(hidden_dims=(8,), replay_capacity=5 * 30, horizon=3, beta_anneal_iterations=100), 5, 3, 1
+    )
     with pytest.raises(ValueError, match="does not match"):
         trainer.load_state_dict(other.state_dict())
 

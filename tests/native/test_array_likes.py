@@ -190,7 +190,11 @@ def sp(perm, signs):
     "call, error, match",
     [
         (sp([0.5, 1.0], [1.0, 1.0]), TypeError, r"perm must be integers.*int64.*got list.*float64"),
-        (sp(np.array([0.0, 1.0]), np.ones(2)), TypeError, r"perm must be integers.*int64.*got a numpy array of dtype float64"),
+        (
+            sp(np.array([0.0, 1.0]), np.ones(2)),
+            TypeError,
+            r"perm must be integers.*int64.*got a numpy array of dtype float64",
+        ),
         (sp([True, False], [1.0, 1.0]), TypeError, r"perm must be integers.*bool.*mask"),
         (sp(np.array([0, 2**63], np.uint64), np.ones(2)), ValueError, r"perm element 1 = 9223372036854775808 .*int64"),
         (sp([0, 2**64], np.ones(2)), TypeError, r"perm must be integers.*dtype object"),
@@ -203,14 +207,26 @@ def sp(perm, signs):
         (sp([0, 1], [1.0, 0.5]), ValueError, r"\+1 or -1"),  # the core's checks stay
         (sp([0, 2], [1.0, 1.0]), IndexError, "perm"),
         (lambda: Representation([[2**53 + 1]]), ValueError, r"matrix element 0 = 9007199254740993 .*float64"),
-        (lambda: Representation(np.array([[1, 0], [0, 2**63 - 1]])), ValueError, r"matrix element 3 = 9223372036854775807"),
+        (
+            lambda: Representation(np.array([[1, 0], [0, 2**63 - 1]])),
+            ValueError,
+            r"matrix element 3 = 9223372036854775807",
+        ),
         (lambda: Representation([[True]]), TypeError, r"matrix must be real numbers.*bool"),
         (lambda: Representation([[np.nan]]), ValueError, "non-finite"),
         (lambda: Representation([[1.0, 2.0], [3.0]]), ValueError, "matrix cannot be converted"),
         (lambda: _native.eigvals([[1 + 1j]]), TypeError, r"A must be real numbers.*complex128"),
         (lambda: _native.spectral_radius("12"), TypeError, r"A must be real numbers.*str"),
-        (lambda: _native.invariant_mode(np.full((1, 1), 2**64 - 1, np.uint64)), ValueError, r"A element 0 = 18446744073709551615"),
-        (lambda: _native.controllability(np.eye(2), [[1], [2**60 + 1]]), ValueError, r"B element 1 = 1152921504606846977"),
+        (
+            lambda: _native.invariant_mode(np.full((1, 1), 2**64 - 1, np.uint64)),
+            ValueError,
+            r"A element 0 = 18446744073709551615",
+        ),
+        (
+            lambda: _native.controllability(np.eye(2), [[1], [2**60 + 1]]),
+            ValueError,
+            r"B element 1 = 1152921504606846977",
+        ),
         (lambda: _native.controllability(np.eye(2), [[1], [np.inf]]), ValueError, "B"),
     ],
 )
@@ -244,7 +260,11 @@ def test_sumtree_refuses_lossy_input_and_stays_unchanged(call, error, match):
     "call, error, match",
     [
         (lambda b: b.update_priorities([1.5], [1.0]), TypeError, r"ids must be integers.*got list.*float64"),
-        (lambda b: b.update_priorities(np.array([2**63], np.uint64), [1.0]), ValueError, r"ids element 0 = 9223372036854775808"),
+        (
+            lambda b: b.update_priorities(np.array([2**63], np.uint64), [1.0]),
+            ValueError,
+            r"ids element 0 = 9223372036854775808",
+        ),
         (lambda b: b.update_priorities([0], [None]), TypeError, r"losses must be real numbers.*object"),
         (lambda b: b.update_priorities([0], [float("inf")]), ValueError, "losses"),
         (lambda b: b.update_priorities([0, 1], [1.0]), ValueError, r"losses must have shape \(2,\)"),
@@ -290,16 +310,43 @@ X32 = np.zeros((3, 12), np.float32)
 @pytest.mark.parametrize(
     "call, match",
     [
-        (lambda b: b.add(S.tolist(), ACT, E), r"^states must be a numpy array of dtype float32 \(np\.asarray\(states, np\.float32\)\), got list$"),
-        (lambda b: b.add(S.astype(np.float64), ACT, E), r"^states must be .*\(np\.asarray\(states, np\.float32\)\), got dtype float64$"),
-        (lambda b: b.add(S, nested_tuple(ACT.tolist()), E), r"^actions must be a numpy array of dtype float32 \(np\.asarray\(actions, np\.float32\)\), got tuple$"),
-        (lambda b: b.add(S, ACT, E.tolist()), r"^episode_starts must be a numpy array of dtype bool \(np\.asarray\(episode_starts, np\.bool_\)\), got list$"),
+        (
+            lambda b: b.add(S.tolist(), ACT, E),
+            r"^states must be a numpy array of dtype float32 \(np\.asarray\(states, np\.float32\)\), got list$",
+        ),
+        (
+            lambda b: b.add(S.astype(np.float64), ACT, E),
+            r"^states must be .*\(np\.asarray\(states, np\.float32\)\), got dtype float64$",
+        ),
+        (
+            lambda b: b.add(S, nested_tuple(ACT.tolist()), E),
+            r"^actions must be a numpy array of dtype float32 \(np\.asarray\(actions, np\.float32\)\), got tuple$",
+        ),
+        (
+            lambda b: b.add(S, ACT, E.tolist()),
+            r"^episode_starts must be a numpy array of dtype bool \(np\.asarray\(episode_starts, np\.bool_\)\), got list$",
+        ),
         (lambda b: b.add(S, ACT, E.astype(np.uint8)), r"^episode_starts must be .*np\.bool_\)\), got dtype uint8$"),
-        (lambda b: REP.apply(X32.tolist()), r"^x must be a numpy array of dtype float32 or float64 \(np\.asarray\(x, np\.float32\)\), got list$"),
-        (lambda b: REP.apply(X32.astype(np.int64)), r"^x must be a numpy array of dtype float32 or float64 .*got dtype int64$"),
-        (lambda b: REP.apply_into(X32.tolist(), np.empty_like(X32)), r"^x must be a numpy array of dtype float32 or float64 .*got list$"),
-        (lambda b: REP.apply_into(X32, np.empty_like(X32).tolist()), r"^out must be a numpy array of dtype float32 like x \(np\.empty_like\(x\)\), got list$"),
-        (lambda b: REP.apply_into(X32, np.empty((3, 12))), r"^out must be a numpy array of dtype float32 like x .*got dtype float64$"),
+        (
+            lambda b: REP.apply(X32.tolist()),
+            r"^x must be a numpy array of dtype float32 or float64 \(np\.asarray\(x, np\.float32\)\), got list$",
+        ),
+        (
+            lambda b: REP.apply(X32.astype(np.int64)),
+            r"^x must be a numpy array of dtype float32 or float64 .*got dtype int64$",
+        ),
+        (
+            lambda b: REP.apply_into(X32.tolist(), np.empty_like(X32)),
+            r"^x must be a numpy array of dtype float32 or float64 .*got list$",
+        ),
+        (
+            lambda b: REP.apply_into(X32, np.empty_like(X32).tolist()),
+            r"^out must be a numpy array of dtype float32 like x \(np\.empty_like\(x\)\), got list$",
+        ),
+        (
+            lambda b: REP.apply_into(X32, np.empty((3, 12))),
+            r"^out must be a numpy array of dtype float32 like x .*got dtype float64$",
+        ),
     ],
 )
 def test_large_arrays_stay_zero_copy_and_say_what_to_pass(call, match):
@@ -318,14 +365,42 @@ SCALAR_REFUSALS = {
     "int beyond 128 bits": (lambda: SumTree(10**40), ValueError, r"^capacity = 1(0){40} is out of range$"),
     "bool batch_size": (lambda: SumTree(4).sample(True, 0), TypeError, r"^batch_size must be an integer, got a bool$"),
     "negative seed": (lambda: SumTree(4).sample(1, -1), ValueError, r"^seed must be in \[0, 2\*\*64\), got -1$"),
-    "seed 2**64": (lambda: SumTree(4).sample(1, 2**64), ValueError, r"^seed must be in \[0, 2\*\*64\), got 18446744073709551616$"),
-    "bool num_envs": (lambda: SequenceReplay(40, True, 3, 2, 2), TypeError, r"^num_envs must be an integer, got a bool$"),
-    "bool alpha": (lambda: SequenceReplay(40, 2, 3, 2, 2, alpha=True), TypeError, r"^alpha must be a number, got a bool$"),
+    "seed 2**64": (
+        lambda: SumTree(4).sample(1, 2**64),
+        ValueError,
+        r"^seed must be in \[0, 2\*\*64\), got 18446744073709551616$",
+    ),
+    "bool num_envs": (
+        lambda: SequenceReplay(40, True, 3, 2, 2),
+        TypeError,
+        r"^num_envs must be an integer, got a bool$",
+    ),
+    "bool alpha": (
+        lambda: SequenceReplay(40, 2, 3, 2, 2, alpha=True),
+        TypeError,
+        r"^alpha must be a number, got a bool$",
+    ),
     "text eps": (lambda: SequenceReplay(40, 2, 3, 2, 2, eps="1e-6"), TypeError, r"^eps must be a number, got str$"),
-    "huge beta": (lambda: SequenceReplay(40, 2, 3, 2, 2).sample(1, 10**400, 0), ValueError, r"^beta = 1000.* is too large for a float64$"),
-    "bool atol": (lambda: Representation(np.eye(2)).is_orthogonal(True), TypeError, r"^atol must be a number, got a bool$"),
-    "bool rtol": (lambda: _native.controllability(np.eye(2), np.ones((2, 1)), rtol=False), TypeError, r"^rtol must be a number, got a bool$"),
-    "negative state capacity": (lambda: SequenceReplay.from_state_dict({**SequenceReplay(40, 2, 3, 2, 2).state_dict(), "capacity": -1}), ValueError, r"^replay state 'capacity' must be at least 0, got -1$"),
+    "huge beta": (
+        lambda: SequenceReplay(40, 2, 3, 2, 2).sample(1, 10**400, 0),
+        ValueError,
+        r"^beta = 1000.* is too large for a float64$",
+    ),
+    "bool atol": (
+        lambda: Representation(np.eye(2)).is_orthogonal(True),
+        TypeError,
+        r"^atol must be a number, got a bool$",
+    ),
+    "bool rtol": (
+        lambda: _native.controllability(np.eye(2), np.ones((2, 1)), rtol=False),
+        TypeError,
+        r"^rtol must be a number, got a bool$",
+    ),
+    "negative state capacity": (
+        lambda: SequenceReplay.from_state_dict({**SequenceReplay(40, 2, 3, 2, 2).state_dict(), "capacity": -1}),
+        ValueError,
+        r"^replay state 'capacity' must be at least 0, got -1$",
+    ),
 }
 
 

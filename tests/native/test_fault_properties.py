@@ -86,7 +86,9 @@ result = (t.find(queries), t.sample(64, seed))
 
 @SETTINGS
 @given(
-    p=st.lists(st.one_of(st.just(0.0), st.floats(1e-300, 1e300)), min_size=1, max_size=30).filter(lambda p: 0 < sum(p) < 1e300),
+    p=st.lists(st.one_of(st.just(0.0), st.floats(1e-300, 1e300)), min_size=1, max_size=30).filter(
+        lambda p: 0 < sum(p) < 1e300
+    ),
     fractions=st.lists(st.floats(0.0, 1.0, exclude_max=True), min_size=1, max_size=10),
     seed=st.integers(0, 2**64 - 1),
 )
@@ -137,9 +139,14 @@ for kind, args in ops:
 
 
 def replay_ops(num_envs):
-    add = st.tuples(st.just("add"), st.lists(st.booleans(), min_size=num_envs, max_size=num_envs).map(lambda s: np.array(s)))
+    add = st.tuples(
+        st.just("add"), st.lists(st.booleans(), min_size=num_envs, max_size=num_envs).map(lambda s: np.array(s))
+    )
     update = st.tuples(st.just("update"), st.lists(priority, min_size=1, max_size=5).map(np.array))
-    sample = st.tuples(st.just("sample"), st.tuples(st.integers(1, 20), st.one_of(st.floats(0, 10), any_float), st.integers(0, 2**64 - 1)))
+    sample = st.tuples(
+        st.just("sample"),
+        st.tuples(st.integers(1, 20), st.one_of(st.floats(0, 10), any_float), st.integers(0, 2**64 - 1)),
+    )
     restore = st.tuples(st.just("restore"), st.none())
     return st.lists(st.one_of(add, add, update, sample, restore), min_size=1, max_size=25)
 
@@ -151,7 +158,15 @@ def replay_histories(draw):
     slots = draw(st.integers(horizon + 1, 8))
     alpha = draw(st.one_of(st.floats(0.0, 3.0), st.floats(3.0, 200.0)))
     eps = draw(st.one_of(st.floats(1e-300, 1.0), st.just(1e-6)))
-    return dict(capacity=num_envs * slots, num_envs=num_envs, state_dim=draw(st.integers(1, 3)), action_dim=draw(st.integers(1, 2)), horizon=horizon, alpha=alpha, eps=eps), draw(replay_ops(num_envs))
+    return dict(
+        capacity=num_envs * slots,
+        num_envs=num_envs,
+        state_dim=draw(st.integers(1, 3)),
+        action_dim=draw(st.integers(1, 2)),
+        horizon=horizon,
+        alpha=alpha,
+        eps=eps,
+    ), draw(replay_ops(num_envs))
 
 
 def model_len(labels: list[list[int]], slots: int, horizon: int) -> int:
@@ -185,7 +200,11 @@ def test_sequence_replay_keeps_its_windows_and_its_word(sandbox, history):
             valid = bool(np.all(np.isfinite(args) & (args >= 0)))
             with np.errstate(all="ignore"):
                 # priorities (loss + eps)^alpha far from float64's limit, all of them together
-                tame = valid and np.all((args + kwargs["eps"]) ** kwargs["alpha"] * kwargs["capacity"] < 1e300) and total_before < 1e300
+                tame = (
+                    valid
+                    and np.all((args + kwargs["eps"]) ** kwargs["alpha"] * kwargs["capacity"] < 1e300)
+                    and total_before < 1e300
+                )
             assert error is None or not tame, f"losses {args} were refused: {error}"
             assert error is not None or valid, f"losses {args} were accepted"
         elif kind == "sample" and error is None:
@@ -207,9 +226,23 @@ def test_sequence_replay_keeps_its_windows_and_its_word(sandbox, history):
     dtype=st.sampled_from([np.float32, np.float64]),
 )
 def test_representation_apply_matches_numpy_or_refuses(sandbox, d, data, dtype):
-    matrix = np.array(data.draw(st.lists(st.one_of(st.floats(-2, 2), any_float), min_size=d * d, max_size=d * d))).reshape(d, d)
+    matrix = np.array(
+        data.draw(st.lists(st.one_of(st.floats(-2, 2), any_float), min_size=d * d, max_size=d * d))
+    ).reshape(d, d)
     rows = data.draw(st.integers(0, 5))
-    x = np.array(data.draw(st.lists(st.one_of(st.floats(-1e3, 1e3, width=32), any_float.map(lambda v: float(np.float32(v)) if np.isfinite(np.float32(v)) else v)), min_size=rows * d, max_size=rows * d)), dtype).reshape(rows, d)
+    x = np.array(
+        data.draw(
+            st.lists(
+                st.one_of(
+                    st.floats(-1e3, 1e3, width=32),
+                    any_float.map(lambda v: float(np.float32(v)) if np.isfinite(np.float32(v)) else v),
+                ),
+                min_size=rows * d,
+                max_size=rows * d,
+            )
+        ),
+        dtype,
+    ).reshape(rows, d)
     outcome = sandbox.run("rep = Representation(matrix); result = (rep.matrix(), rep.apply(x))", matrix=matrix, x=x)
     if not np.all(np.isfinite(matrix)):
         assert outcome.error == "builtins.ValueError", outcome.describe()
@@ -227,7 +260,12 @@ def test_representation_apply_matches_numpy_or_refuses(sandbox, d, data, dtype):
     stored, out = outcome.result
     np.testing.assert_array_equal(stored, matrix)
     assert out.dtype == dtype
-    np.testing.assert_allclose(out, expected, rtol=1e-5 if dtype == np.float32 else 1e-12, atol=1e-30 + 1e-6 * np.abs(x).max(initial=0) * np.abs(matrix).max())
+    np.testing.assert_allclose(
+        out,
+        expected,
+        rtol=1e-5 if dtype == np.float32 else 1e-12,
+        atol=1e-30 + 1e-6 * np.abs(x).max(initial=0) * np.abs(matrix).max(),
+    )
 
 
 # --- the analysis routines against numpy.linalg

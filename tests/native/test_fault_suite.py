@@ -133,21 +133,53 @@ Entry = tuple[str, str, dict[str, str], str]
 
 ENTRIES: dict[str, Entry] = {
     "SumTree()": ("", "t = SumTree({capacity})", {"capacity": "4"}, SUMTREE_OK),
-    "SumTree.update": ("t = SumTree(4)", "t.update({indices}, {priorities})", {"indices": "[0, 3]", "priorities": "[1.0, 2.0]"}, SUMTREE_OK),
-    "SumTree.get": ("t = SumTree(4); t.update([1], [2.0])", "result = t.get({indices})", {"indices": "[1, 2]"}, SUMTREE_OK + "assert np.all(np.isfinite(result))"),
-    "SumTree.find": ("t = SumTree(4); t.update([0, 1], [1.0, 2.0])", "result = t.find({prefix_sums})", {"prefix_sums": "[0.5, 2.5]"}, SUMTREE_OK + "assert np.all((result >= 0) & (result < 4)) and np.all(t.get(result) > 0), result"),
-    "SumTree.sample": ("t = SumTree(4); t.update([0, 1], [1.0, 2.0])", "i, p = t.sample({batch_size}, {seed})", {"batch_size": "3", "seed": "0"}, SUMTREE_OK + "assert np.all(p > 0) and np.all(np.isfinite(p)) and np.all(t.get(i) > 0)"),
+    "SumTree.update": (
+        "t = SumTree(4)",
+        "t.update({indices}, {priorities})",
+        {"indices": "[0, 3]", "priorities": "[1.0, 2.0]"},
+        SUMTREE_OK,
+    ),
+    "SumTree.get": (
+        "t = SumTree(4); t.update([1], [2.0])",
+        "result = t.get({indices})",
+        {"indices": "[1, 2]"},
+        SUMTREE_OK + "assert np.all(np.isfinite(result))",
+    ),
+    "SumTree.find": (
+        "t = SumTree(4); t.update([0, 1], [1.0, 2.0])",
+        "result = t.find({prefix_sums})",
+        {"prefix_sums": "[0.5, 2.5]"},
+        SUMTREE_OK + "assert np.all((result >= 0) & (result < 4)) and np.all(t.get(result) > 0), result",
+    ),
+    "SumTree.sample": (
+        "t = SumTree(4); t.update([0, 1], [1.0, 2.0])",
+        "i, p = t.sample({batch_size}, {seed})",
+        {"batch_size": "3", "seed": "0"},
+        SUMTREE_OK + "assert np.all(p > 0) and np.all(np.isfinite(p)) and np.all(t.get(i) > 0)",
+    ),
     "SequenceReplay()": (
         "",
         "b = SequenceReplay({capacity}, {num_envs}, {state_dim}, {action_dim}, {horizon}, alpha={alpha}, eps={eps}); "
         "b.add(np.zeros((b.num_envs, b.state_dim), np.float32), np.zeros((b.num_envs, b.action_dim), np.float32), np.ones(b.num_envs, bool)) if b.num_envs * (b.state_dim + b.action_dim) < 10**6 else None",
-        {"capacity": "40", "num_envs": "2", "state_dim": "3", "action_dim": "2", "horizon": "2", "alpha": "0.6", "eps": "1e-6"},
+        {
+            "capacity": "40",
+            "num_envs": "2",
+            "state_dim": "3",
+            "action_dim": "2",
+            "horizon": "2",
+            "alpha": "0.6",
+            "eps": "1e-6",
+        },
         REPLAY_OK,
     ),
     "SequenceReplay.add": (
         "b = SequenceReplay(40, 2, 3, 2, 2)",
         "b.add({states}, {actions}, {episode_starts})",
-        {"states": "np.ones((2, 3), np.float32)", "actions": "np.ones((2, 2), np.float32)", "episode_starts": "np.ones(2, bool)"},
+        {
+            "states": "np.ones((2, 3), np.float32)",
+            "actions": "np.ones((2, 2), np.float32)",
+            "episode_starts": "np.ones(2, bool)",
+        },
         REPLAY_OK,
     ),
     "SequenceReplay.sample": (
@@ -169,7 +201,12 @@ ENTRIES: dict[str, Entry] = {
         REPLAY_OK,
     ),
     "Representation()": ("", "rep = Representation({matrix})", {"matrix": "np.eye(3)"}, REP_OK),
-    "Representation.signed_perm": ("", "rep = Representation.signed_perm({perm}, {signs})", {"perm": "[1, 0, 2]", "signs": "[1.0, 1.0, -1.0]"}, REP_OK),
+    "Representation.signed_perm": (
+        "",
+        "rep = Representation.signed_perm({perm}, {signs})",
+        {"perm": "[1, 0, 2]", "signs": "[1.0, 1.0, -1.0]"},
+        REP_OK,
+    ),
     "Representation.apply": (
         "rep = Representation.signed_perm([1, 0, 2], [1.0, 1.0, -1.0])",
         "x = {x}; result = rep.apply(x)",
@@ -188,11 +225,36 @@ ENTRIES: dict[str, Entry] = {
         {"x": "np.ones((4, 3))", "out": "np.empty((4, 3))"},
         REP_OK + "assert np.array_equal(out, np.asarray(x) @ rep.matrix().T)",
     ),
-    "Representation.is_orthogonal": ("rep = Representation(np.eye(3))", "result = rep.is_orthogonal({atol})", {"atol": "1e-10"}, REP_OK + "assert result is True"),
-    "Representation.compose": ("rep0 = Representation(np.eye(3))", "rep = rep0.compose({other})", {"other": "Representation.signed_perm([1, 0, 2], [1.0, 1.0, 1.0])"}, REP_OK),
-    "Representation.direct_sum": ("rep0 = Representation(np.eye(3))", "rep = rep0.direct_sum({other})", {"other": "Representation(np.eye(2))"}, REP_OK),
-    "eigvals": ("", "a = {a}; result = eigvals(a)", {"a": "np.diag([1.0, -2.0])"}, "assert np.all(np.isfinite(result))\nassert np.allclose(np.sort_complex(result), np.sort_complex(np.linalg.eigvals(np.asarray(a, float))))"),
-    "spectral_radius": ("", "a = {a}; result = spectral_radius(a)", {"a": "np.diag([1.0, -2.0])"}, "assert np.isfinite(result) and result >= 0\nassert np.isclose(result, np.abs(np.linalg.eigvals(np.asarray(a, float))).max())"),
+    "Representation.is_orthogonal": (
+        "rep = Representation(np.eye(3))",
+        "result = rep.is_orthogonal({atol})",
+        {"atol": "1e-10"},
+        REP_OK + "assert result is True",
+    ),
+    "Representation.compose": (
+        "rep0 = Representation(np.eye(3))",
+        "rep = rep0.compose({other})",
+        {"other": "Representation.signed_perm([1, 0, 2], [1.0, 1.0, 1.0])"},
+        REP_OK,
+    ),
+    "Representation.direct_sum": (
+        "rep0 = Representation(np.eye(3))",
+        "rep = rep0.direct_sum({other})",
+        {"other": "Representation(np.eye(2))"},
+        REP_OK,
+    ),
+    "eigvals": (
+        "",
+        "a = {a}; result = eigvals(a)",
+        {"a": "np.diag([1.0, -2.0])"},
+        "assert np.all(np.isfinite(result))\nassert np.allclose(np.sort_complex(result), np.sort_complex(np.linalg.eigvals(np.asarray(a, float))))",
+    ),
+    "spectral_radius": (
+        "",
+        "a = {a}; result = spectral_radius(a)",
+        {"a": "np.diag([1.0, -2.0])"},
+        "assert np.isfinite(result) and result >= 0\nassert np.isclose(result, np.abs(np.linalg.eigvals(np.asarray(a, float))).max())",
+    ),
     "controllability": (
         "",
         "a = {a}; b = {b}; result = controllability(a, b, rtol={rtol})",
@@ -208,12 +270,50 @@ ENTRIES: dict[str, Entry] = {
 }
 
 #: scalar parameters (the rest are arrays or objects)
-SCALARS = {"capacity", "batch_size", "seed", "num_envs", "state_dim", "action_dim", "horizon", "alpha", "eps", "beta", "atol", "rtol"}
+SCALARS = {
+    "capacity",
+    "batch_size",
+    "seed",
+    "num_envs",
+    "state_dim",
+    "action_dim",
+    "horizon",
+    "alpha",
+    "eps",
+    "beta",
+    "atol",
+    "rtol",
+}
 
 #: values for the other kinds of argument
 HOSTILE_OTHERS = {
-    "other": ["None", "np.eye(3)", "Representation(np.eye(4))", "Representation(np.diag([1.0, 1.0, 2.0]))", "Representation.signed_perm([0], [1.0])"],
-    "key": [repr(k) for k in ["format", "capacity", "num_envs", "state_dim", "action_dim", "horizon", "alpha", "eps", "steps_added", "states", "actions", "episode_starts", "steps_in_episode", "priorities", "valid"]],
+    "other": [
+        "None",
+        "np.eye(3)",
+        "Representation(np.eye(4))",
+        "Representation(np.diag([1.0, 1.0, 2.0]))",
+        "Representation.signed_perm([0], [1.0])",
+    ],
+    "key": [
+        repr(k)
+        for k in [
+            "format",
+            "capacity",
+            "num_envs",
+            "state_dim",
+            "action_dim",
+            "horizon",
+            "alpha",
+            "eps",
+            "steps_added",
+            "states",
+            "actions",
+            "episode_starts",
+            "steps_in_episode",
+            "priorities",
+            "valid",
+        ]
+    ],
     "out": [
         "np.empty((4, 3), np.float32)",
         "np.empty((3, 4))",
@@ -275,7 +375,20 @@ def test_every_public_entry_point_is_covered(sandbox):
     without arguments are exercised by the invariant checks after each call."""
     without_arguments = {
         "SumTree": {"capacity", "total", "max", "leaves"},
-        "SequenceReplay": {"capacity", "num_envs", "state_dim", "action_dim", "horizon", "alpha", "eps", "steps_added", "slots_per_env", "total_priority", "new_window_priority", "state_dict"},
+        "SequenceReplay": {
+            "capacity",
+            "num_envs",
+            "state_dim",
+            "action_dim",
+            "horizon",
+            "alpha",
+            "eps",
+            "steps_added",
+            "slots_per_env",
+            "total_priority",
+            "new_window_priority",
+            "state_dict",
+        },
         "Representation": {"dim", "is_signed_permutation", "perm", "signs", "matrix"},
     }
     public = sandbox.run(
@@ -286,7 +399,9 @@ def test_every_public_entry_point_is_covered(sandbox):
     covered = {entry.split("(")[0] for entry in ENTRIES}  # "SumTree()" covers the constructor
     missing = [name for name in public if name not in covered]
     for name, members in public.items():
-        missing += [f"{name}.{m}" for m in members or () if f"{name}.{m}" not in covered and m not in without_arguments[name]]
+        missing += [
+            f"{name}.{m}" for m in members or () if f"{name}.{m}" not in covered and m not in without_arguments[name]
+        ]
     assert not missing, f"entry points without fault cases: {missing}"
 
 

@@ -122,7 +122,6 @@ def test_is_orthogonal():
     assert Representation(1.01 * rotation(1.1)).is_orthogonal(atol=0.05)
 
 
-
 @pytest.mark.parametrize("atol", [float("nan"), -1.0, float("inf")])
 def test_is_orthogonal_refuses_a_meaningless_tolerance(atol):
     # NaN and -1 used to return True (issue 19)
@@ -166,7 +165,9 @@ def test_apply_into_rejects_aliasing_and_read_only_out():
         rep.apply_into(x, ro)
 
 
-@pytest.mark.parametrize("rep", [Representation.signed_perm(QUAD_PERM, QUAD_SIGNS), Representation(np.kron(np.eye(6), rotation(0.2)))])
+@pytest.mark.parametrize(
+    "rep", [Representation.signed_perm(QUAD_PERM, QUAD_SIGNS), Representation(np.kron(np.eye(6), rotation(0.2)))]
+)
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 @pytest.mark.parametrize("rows", [3, 50_000])
 def test_non_finite_input_raises(rep, bad, rows):

@@ -24,7 +24,12 @@ def make_actor(distribution="skoop.nn.distributions:TiedGaussianDistribution", *
         {"actor": ["policy"]},
         "actor",
         ACT.dim,
-        network_cfg={"class_name": "skoop.nn:EquivariantNetwork", "in_rep": OBS, "out_rep": ACT, "hidden_dims": [32, 16]},
+        network_cfg={
+            "class_name": "skoop.nn:EquivariantNetwork",
+            "in_rep": OBS,
+            "out_rep": ACT,
+            "hidden_dims": [32, 16],
+        },
         distribution_cfg={"class_name": distribution, **dist_kw},
     )
 

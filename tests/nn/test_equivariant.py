@@ -7,7 +7,20 @@ import torch
 from torch import nn
 
 from skoop.nn import EquivariantLinear, EquivariantMLP, InvariantMLP, export_plain
-from skoop.symmetry import C2, K4, Field, Joints, JointSymmetry, Named, ObservationLayout, Polar, Rep, SymmetryError, VelocityCommand, latent_rep
+from skoop.symmetry import (
+    C2,
+    K4,
+    Field,
+    Joints,
+    JointSymmetry,
+    Named,
+    ObservationLayout,
+    Polar,
+    Rep,
+    SymmetryError,
+    VelocityCommand,
+    latent_rep,
+)
 
 JOINTS = JointSymmetry.from_names([f"{leg}_{j}" for leg in ("FL", "FR", "RL", "RR") for j in ("hip", "thigh", "calf")])
 
@@ -94,7 +107,15 @@ def test_layers_span_exactly_the_equivariant_maps(group):
     reg = Rep.regular(group, 3)
     lat = latent_rep(act_rep, 2)
     rng = np.random.default_rng(1)
-    for rin, rout in [(obs, reg), (reg, reg), (reg, act_rep), (reg, Rep.trivial(group)), (lat, lat), (act_rep, lat), (dense_version(obs), reg)]:
+    for rin, rout in [
+        (obs, reg),
+        (reg, reg),
+        (reg, act_rep),
+        (reg, Rep.trivial(group)),
+        (lat, lat),
+        (act_rep, lat),
+        (dense_version(obs), reg),
+    ]:
         layer = EquivariantLinear(rin, rout, bias=False).double()
         assert layer.num_free_parameters == hom_dimension(rin, rout)
         # Reynolds average of a random matrix: an arbitrary equivariant map

@@ -26,7 +26,19 @@ except ImportError:
 import torch
 
 from skoop.nn import EquivariantLinear
-from skoop.symmetry import C2, K4, Field, Joints, JointSymmetry, Named, ObservationLayout, Polar, Rep, VelocityCommand, latent_rep
+from skoop.symmetry import (
+    C2,
+    K4,
+    Field,
+    Joints,
+    JointSymmetry,
+    Named,
+    ObservationLayout,
+    Polar,
+    Rep,
+    VelocityCommand,
+    latent_rep,
+)
 
 JOINTS = JointSymmetry.from_names([f"{leg}_{j}" for leg in ("FL", "FR", "RL", "RR") for j in ("hip", "thigh", "calf")])
 

@@ -3,7 +3,16 @@ from pathlib import Path
 import pytest
 import yaml
 
-from skoop.rl.config import REFERENCE_PPO, VARIANTS, apply_overrides, default_config, flatten, from_dict, to_dict, validate
+from skoop.rl.config import (
+    REFERENCE_PPO,
+    VARIANTS,
+    apply_overrides,
+    default_config,
+    flatten,
+    from_dict,
+    to_dict,
+    validate,
+)
 
 
 def method_settings(task, algo):
@@ -94,7 +103,9 @@ def test_bad_overrides_raise_naming_the_problem(override, error, match):
 
 
 def test_config_round_trips_through_yaml():
-    cfg = apply_overrides(default_config("walk-slope", "skoop-nosym"), ["env.terrain.levels=4", "model.hidden_dims=32,32"])
+    cfg = apply_overrides(
+        default_config("walk-slope", "skoop-nosym"), ["env.terrain.levels=4", "model.hidden_dims=32,32"]
+    )
     back = from_dict(yaml.safe_load(yaml.safe_dump(to_dict(cfg))))
     assert back == cfg
 

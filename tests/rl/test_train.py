@@ -96,7 +96,9 @@ def test_push_door_states_reach_the_ecdae_in_normalised_units(tmp_path):
 
 
 def test_the_replay_weights_anneal_over_the_run(tmp_path):
-    assert build(tiny("stand-dance", "skoop", "iterations=7"), tmp_path / "a").alg.koopman.cfg.beta_anneal_iterations == 7
+    assert (
+        build(tiny("stand-dance", "skoop", "iterations=7"), tmp_path / "a").alg.koopman.cfg.beta_anneal_iterations == 7
+    )
     fixed = build(tiny("stand-dance", "skoop", "iterations=7", "koopman.beta_anneal_iterations=20000"), tmp_path / "b")
     assert fixed.alg.koopman.cfg.beta_anneal_iterations == 20000
 
@@ -154,10 +156,25 @@ def test_a_resumed_run_has_the_state_it_was_saved_with(tmp_path):
 def test_kill_and_resume(tmp_path, stop):
     """Ctrl-C, or SIGTERM where SIGINT is ignored (a background job, a
     scheduler's stop), mid-run writes a checkpoint; --resume continues to the total."""
-    cmd = [sys.executable, "-m", "skoop.cli", "train", "--run-dir", str(tmp_path), "--iterations", "200", *TINY, "save_interval=1000"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "skoop.cli",
+        "train",
+        "--run-dir",
+        str(tmp_path),
+        "--iterations",
+        "200",
+        *TINY,
+        "save_interval=1000",
+    ]
     background = stop != "SIGINT"
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
         preexec_fn=ignore_sigint if background else None,
     )
     lines = []
@@ -171,7 +188,12 @@ def test_kill_and_resume(tmp_path, stop):
     ckpt = latest_checkpoint(tmp_path)
     done = torch.load(ckpt, weights_only=False)["iter"] + 1
     assert done >= 3
-    resumed = subprocess.run([sys.executable, "-m", "skoop.cli", "train", "--resume", str(tmp_path), "--iterations", str(done + 2)], capture_output=True, text=True, timeout=300)
+    resumed = subprocess.run(
+        [sys.executable, "-m", "skoop.cli", "train", "--resume", str(tmp_path), "--iterations", str(done + 2)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert resumed.returncode == 0, resumed.stdout + resumed.stderr
     assert f"iteration {done} done" in resumed.stdout and f"[it {done + 2:>5}/{done + 2}]" in resumed.stdout
     assert torch.load(latest_checkpoint(tmp_path), weights_only=False)["iter"] == done + 1
@@ -278,7 +300,9 @@ def test_a_checkpoint_with_nan_weights_is_refused_by_resume_and_export(tmp_path)
 
 
 @pytest.mark.skipif(not os.path.exists("/proc/meminfo"), reason="the check reads Linux's MemAvailable")
-@pytest.mark.parametrize("setting", ["ppo.num_steps_per_env=100000000", "koopman.latent_multiplier=100000", "koopman.batch_size=100000000"])
+@pytest.mark.parametrize(
+    "setting", ["ppo.num_steps_per_env=100000000", "koopman.latent_multiplier=100000", "koopman.batch_size=100000000"]
+)
 def test_a_setting_too_large_for_memory_is_named_before_training(tmp_path, setting):
     """They passed validation and crashed later, the last one only after the
     whole warm-up (issue 19)."""
@@ -365,7 +389,9 @@ def test_exported_onnx_matches_the_torch_policy(algo, tmp_path):
     cfg.iterations = 1
     train(cfg)
     onnx_path, json_path = export(tmp_path)
-    assert sorted(p.name for p in onnx_path.parent.iterdir()) == ["policy.json", "policy.onnx"], "one self-contained graph"
+    assert sorted(p.name for p in onnx_path.parent.iterdir()) == ["policy.json", "policy.onnx"], (
+        "one self-contained graph"
+    )
     actor, task, _ = load_actor(tmp_path)
     x = torch.randn(5, task.policy_layout.dim)
     from tensordict import TensorDict
@@ -373,7 +399,9 @@ def test_exported_onnx_matches_the_torch_policy(algo, tmp_path):
     with torch.no_grad():
         want = actor(TensorDict({"policy": x}, batch_size=[5])).numpy()
     sess = onnxruntime.InferenceSession(str(onnx_path))
-    one_by_one = np.concatenate([sess.run(None, {sess.get_inputs()[0].name: x[i : i + 1].numpy()})[0] for i in range(5)])
+    one_by_one = np.concatenate(
+        [sess.run(None, {sess.get_inputs()[0].name: x[i : i + 1].numpy()})[0] for i in range(5)]
+    )
     np.testing.assert_allclose(one_by_one, want, rtol=1e-5, atol=1e-6)
     batched = sess.run(None, {sess.get_inputs()[0].name: x.numpy()})[0]  # the batch axis is free
     np.testing.assert_allclose(batched, want, rtol=1e-5, atol=1e-6)
@@ -437,7 +465,9 @@ def test_minibatches_see_the_latent_of_the_koopman_model_the_rollout_used(tmp_pa
         torch.testing.assert_close(stored, recomputed)
     assert not alg.critic.stored_latent_is_current
     after = dict(alg.koopman.model.named_parameters())
-    assert any(not torch.equal(p, after[n]) for n, p in frozen["model"].named_parameters()), "the Koopman model was updated"
+    assert any(not torch.equal(p, after[n]) for n, p in frozen["model"].named_parameters()), (
+        "the Koopman model was updated"
+    )
 
 
 def test_minibatches_read_the_latent_each_value_was_computed_with(tmp_path):
@@ -486,7 +516,11 @@ def test_an_interrupt_inside_an_update_checkpoints_the_last_finished_iteration(t
     before (also when that one is the checkpoint the run resumed from)."""
     after = {}
     remember = SkoopRunner._remember_good_state
-    monkeypatch.setattr(SkoopRunner, "_remember_good_state", lambda r, it, *a: (remember(r, it, *a), after.update({it: copy.deepcopy(r.alg.save())})))
+    monkeypatch.setattr(
+        SkoopRunner,
+        "_remember_good_state",
+        lambda r, it, *a: (remember(r, it, *a), after.update({it: copy.deepcopy(r.alg.save())})),
+    )
     if resumed:  # a run stopped after two iterations, resumed, and interrupted in its first update
         cfg = tiny(run_dir=tmp_path)
         cfg.iterations = 2
@@ -558,7 +592,23 @@ def test_versions_record_skoops_own_git_state_only(tmp_path, monkeypatch, layout
     (inner.parent / "__init__.py").write_text("")
     (inner / "train.py").write_text("")
     subprocess.run(["git", "init", "-q", str(repo)], check=True)
-    subprocess.run(["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "--allow-empty", "-m", "x"], check=True)
+    subprocess.run(
+        [
+            "git",
+            "-C",
+            str(repo),
+            "-c",
+            "user.name=t",
+            "-c",
+            "user.email=t@t",
+            "commit",
+            "-q",
+            "--allow-empty",
+            "-m",
+            "x",
+        ],
+        check=True,
+    )
     monkeypatch.setattr(train_module, "__file__", str(inner / "train.py"))
     versions = train_module._versions()
     if layout == "source checkout":
@@ -574,13 +624,17 @@ def test_resume_runs_the_learning_rates_it_writes_to_config_yaml(tmp_path, sched
     schedule without a new rate keeps the rate it had reached."""
     cfg = tiny("stand-dance", "skoop", "iterations=2", f"ppo.schedule={schedule}", run_dir=tmp_path)
     assert train(cfg) == 0
-    reached = torch.load(latest_checkpoint(tmp_path), weights_only=False)["alg"]["optimizer_state_dict"]["param_groups"][0]["lr"]
+    reached = torch.load(latest_checkpoint(tmp_path), weights_only=False)["alg"]["optimizer_state_dict"][
+        "param_groups"
+    ][0]["lr"]
 
     def resume(iterations, *overrides):
         cfg = apply_overrides(load_config(tmp_path), [f"iterations={iterations}", *overrides])
         assert train(cfg, resume=tmp_path) == 0
         state = torch.load(latest_checkpoint(tmp_path), weights_only=False)["alg"]
-        return state["optimizer_state_dict"]["param_groups"][0]["lr"], state["koopman"]["optimizer"]["param_groups"][0]["lr"]
+        return state["optimizer_state_dict"]["param_groups"][0]["lr"], state["koopman"]["optimizer"]["param_groups"][0][
+            "lr"
+        ]
 
     ppo_lr, koopman_lr = resume(3)
     assert koopman_lr == load_config(tmp_path).koopman.learning_rate

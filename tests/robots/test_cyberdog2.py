@@ -80,6 +80,8 @@ def test_it_stands_in_the_default_pose():
 def test_unknown_robot_and_broken_models():
     with pytest.raises(KeyError, match="cyberdog2"):
         get_robot("spot")
-    broken = mujoco.MjSpec.from_string('<mujoco><worldbody><body name="base"><freejoint/><geom size="0.1"/></body></worldbody></mujoco>').compile()
+    broken = mujoco.MjSpec.from_string(
+        '<mujoco><worldbody><body name="base"><freejoint/><geom size="0.1"/></body></worldbody></mujoco>'
+    ).compile()
     with pytest.raises(ValueError, match="leg joints"):
         CYBERDOG2.check(broken)

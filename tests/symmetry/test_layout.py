@@ -74,7 +74,19 @@ def test_history_is_the_direct_sum_of_frames():
 
 
 def test_contact_flags_swap_mirrored_bodies():
-    bodies = ("base", "FR_thigh", "FL_thigh", "FR_calf", "FL_calf", "FR_foot", "FL_foot", "RL_calf", "RR_calf", "RL_thigh", "RR_thigh")
+    bodies = (
+        "base",
+        "FR_thigh",
+        "FL_thigh",
+        "FR_calf",
+        "FL_calf",
+        "FR_foot",
+        "FL_foot",
+        "RL_calf",
+        "RR_calf",
+        "RL_thigh",
+        "RR_thigh",
+    )
     layout = ObservationLayout((Field("contacts", Named(bodies)),))
     m = layout.rep(C2).matrix(1)
     x = np.arange(11.0)
@@ -83,12 +95,21 @@ def test_contact_flags_swap_mirrored_bodies():
 
 def test_k4_layout():
     layout = ObservationLayout(
-        (Field("v", Polar()), Field("w", Axial()), Field("cmd", VelocityCommand()), Field("q", Joints(JOINTS)), Field("mass", Invariant(2)), Field("friction", Named(LEGS)))
+        (
+            Field("v", Polar()),
+            Field("w", Axial()),
+            Field("cmd", VelocityCommand()),
+            Field("q", Joints(JOINTS)),
+            Field("mass", Invariant(2)),
+            Field("friction", Named(LEGS)),
+        )
     )
     rep = layout.rep(K4)
     t = K4.element("transversal")
     np.testing.assert_array_equal(np.diag(rep.matrix(t))[:9], [-1, 1, 1, 1, -1, -1, -1, 1, -1])
-    np.testing.assert_array_equal(rep.act(t, np.arange(rep.dim, dtype=float))[-4:], [rep.dim - 2, rep.dim - 1, rep.dim - 4, rep.dim - 3])
+    np.testing.assert_array_equal(
+        rep.act(t, np.arange(rep.dim, dtype=float))[-4:], [rep.dim - 2, rep.dim - 1, rep.dim - 4, rep.dim - 3]
+    )
     # the pseudo-vector rule: axial = det(R) R w for both reflections and their product
     for e in K4.elements:
         r = rep.matrix(e)[:3, :3]
@@ -115,7 +136,10 @@ def test_custom_kind():
         (lambda: ObservationLayout((Field("clock", Named(("RL", "RR"))),)).rep(K4), "field 'clock'.*'FL'"),
         (lambda: ObservationLayout((Field("x", Custom({"sagittal": ((0, 1), (1.0, 1.0))})),)).rep(K4), "transversal"),
         (lambda: ObservationLayout((Field("s", Named(("FL", "FR", "RL"))),)).rep(C2), "'RL' mirrors to 'RR'"),
-        (lambda: ObservationLayout((Field("bad", Custom({"sagittal": ((1, 2, 0), (1.0, 1.0, 1.0))})),)).rep(C2), "twice"),
+        (
+            lambda: ObservationLayout((Field("bad", Custom({"sagittal": ((1, 2, 0), (1.0, 1.0, 1.0))})),)).rep(C2),
+            "twice",
+        ),
         (lambda: Field("c", VelocityCommand(), (1.0, 2.0)), "scales"),
         (lambda: stand_frame().history(0), "frame"),
         (lambda: JointSymmetry.from_names(["FL_hip", "FR_hip", "RL_hip"]), "RR_hip"),

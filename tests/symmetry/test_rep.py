@@ -86,7 +86,10 @@ def test_latent_rep_layout():
     [
         (lambda: Rep(C2, {"sagittal": 2 * np.eye(2)}), "orthogonal"),
         (lambda: Rep(C2, {"sagittal": np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])}), "twice"),
-        (lambda: Rep(K4, {"sagittal": np.diag([1.0, -1.0]), "transversal": np.array([[0.0, 1.0], [1.0, 0.0]])}), "commute"),
+        (
+            lambda: Rep(K4, {"sagittal": np.diag([1.0, -1.0]), "transversal": np.array([[0.0, 1.0], [1.0, 0.0]])}),
+            "commute",
+        ),
         (lambda: Rep(C2, {"transversal": np.eye(2)}), "needs matrices"),
         (lambda: Rep(K4, {"sagittal": np.eye(2), "transversal": np.eye(3)}), "differ in size"),
         (lambda: Rep(C2, {"sagittal": np.full((2, 2), np.nan)}), "NaN"),

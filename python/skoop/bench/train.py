@@ -81,7 +81,9 @@ def _runner(task: str, algo: str, num_envs: int, threads: int, overrides: list[s
     return runner, cfg
 
 
-def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Callable[[str], None]) -> tuple[dict, dict]:
+def _interleaved(
+    sizes: Sizes, threads: int, overrides: list[str], progress: Callable[[str], None]
+) -> tuple[dict, dict]:
     """Seconds of each timed iteration and rollout env-steps/s, per variant.
     The variants take turns, one iteration each, in a rotating order, so that
     a change of load on a shared machine hits them alike."""
@@ -90,18 +92,26 @@ def _interleaved(sizes: Sizes, threads: int, overrides: list[str], progress: Cal
         runners = {}
         for i, (label, algo, extra) in enumerate(sizes.variants):
             progress(f"[bench train] building {label} on {sizes.task}, {sizes.num_envs} envs ...")
-            runners[label] = _runner(sizes.task, algo, sizes.num_envs, threads, [*overrides, *extra], Path(d) / f"variant{i}")
+            runners[label] = _runner(
+                sizes.task, algo, sizes.num_envs, threads, [*overrides, *extra], Path(d) / f"variant{i}"
+            )
         times: dict[str, list[float]] = {label: [] for label in labels}
         for i in range(sizes.iterations):
-            order = labels[i % len(labels):] + labels[: i % len(labels)]
+            order = labels[i % len(labels) :] + labels[: i % len(labels)]
             for label in order:
                 _sync(sizes.device)
                 start = time.perf_counter()
                 runners[label][0].learn(1)
                 _sync(sizes.device)  # GPU work still queued belongs to this iteration
                 times[label].append(time.perf_counter() - start)
-            progress(f"[bench train] round {i + 1}/{sizes.iterations}: " + ", ".join(f"{a} {times[a][-1]:.2f} s" for a in labels))
-        checkpoint = {label: _checkpoint_seconds(runner, cfg, Path(d) / f"checkpoint{i}.pt") for i, (label, (runner, cfg)) in enumerate(runners.items())}
+            progress(
+                f"[bench train] round {i + 1}/{sizes.iterations}: "
+                + ", ".join(f"{a} {times[a][-1]:.2f} s" for a in labels)
+            )
+        checkpoint = {
+            label: _checkpoint_seconds(runner, cfg, Path(d) / f"checkpoint{i}.pt")
+            for i, (label, (runner, cfg)) in enumerate(runners.items())
+        }
         # before the directory goes: an open TensorBoard writer flushes from its
         # own thread and may write into it while it is being removed
         for runner, _ in runners.values():
@@ -143,7 +153,12 @@ CEILING_FRACTION_GOAL = 0.40
 
 
 def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
-    tiny = ["model.hidden_dims=32,32", "koopman.hidden_dims=32,32", "koopman.batch_size=64", "koopman.replay_capacity=2000"]
+    tiny = [
+        "model.hidden_dims=32,32",
+        "koopman.hidden_dims=32,32",
+        "koopman.batch_size=64",
+        "koopman.replay_capacity=2000",
+    ]
     overrides = [*sizes.preset, f"seed={seed}", f"device={sizes.device}"] + (tiny if sizes.tiny_networks else [])
     labels = [label for label, _, _ in sizes.variants]
     if "ppo" not in labels:
@@ -187,8 +202,10 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
                 baselines_s={"raw physics": 1.0 / raw},
                 goal=f">= {CEILING_FRACTION_GOAL:.0%} of raw physics" if label == "skoop" else "report",
                 metrics={
-                    "steps_per_s": end_to_end, "rollout_steps_per_s": steps / phases[label]["collect_s"],
-                    "raw_steps_per_s": raw, "fraction": end_to_end / raw,
+                    "steps_per_s": end_to_end,
+                    "rollout_steps_per_s": steps / phases[label]["collect_s"],
+                    "raw_steps_per_s": raw,
+                    "fraction": end_to_end / raw,
                 },
                 met=end_to_end / raw >= CEILING_FRACTION_GOAL if label == "skoop" else None,
                 subject="env step",

@@ -73,9 +73,15 @@ class HeadingCommands:
         c = self.cfg
         if not c.curriculum or c.fixed is not None or tracking_per_step <= c.curriculum_threshold * weight:
             return False
-        self.v_x_range = [max(self.v_x_range[0] - c.curriculum_step, -c.curriculum_limit), min(self.v_x_range[1] + c.curriculum_step, c.curriculum_limit)]
+        self.v_x_range = [
+            max(self.v_x_range[0] - c.curriculum_step, -c.curriculum_limit),
+            min(self.v_x_range[1] + c.curriculum_step, c.curriculum_limit),
+        ]
         if c.grow_lateral:
-            self.v_y_range = [max(self.v_y_range[0] - c.curriculum_step, -c.curriculum_limit), min(self.v_y_range[1] + c.curriculum_step, c.curriculum_limit)]
+            self.v_y_range = [
+                max(self.v_y_range[0] - c.curriculum_step, -c.curriculum_limit),
+                min(self.v_y_range[1] + c.curriculum_step, c.curriculum_limit),
+            ]
         return True
 
     def mirror(self, src: np.ndarray, dst: np.ndarray) -> None:

@@ -23,6 +23,7 @@ from skoop.envs.sim import BatchedSim
 from skoop.robots import RobotSpec
 from skoop.symmetry import C2, Axial, Field, Invariant, Joints, Named, ObservationLayout, Polar, Rep
 
+
 @dataclass
 class ControlConfig:
     """Position PD inside MuJoCo: target = default + action_scale * a."""
@@ -122,7 +123,11 @@ class PhysicsConfig:
     noslip_iterations: int | None = None
 
     def apply(self, model: mujoco.MjModel) -> None:
-        enums = {"integrator": (mujoco.mjtIntegrator, "mjINT_"), "cone": (mujoco.mjtCone, "mjCONE_"), "solver": (mujoco.mjtSolver, "mjSOL_")}
+        enums = {
+            "integrator": (mujoco.mjtIntegrator, "mjINT_"),
+            "cone": (mujoco.mjtCone, "mjCONE_"),
+            "solver": (mujoco.mjtSolver, "mjSOL_"),
+        }
         for name, value in vars(self).items():
             if value is None:
                 continue
@@ -199,8 +204,15 @@ class LeggedTask:
         if cfg.restart_from_standing > 0 and not self.restarts_supported:
             raise ValueError(f"{type(self).__name__} has per-env objects or terrain: restart_from_standing must be 0")
         a = cfg.assist
-        if min(a.kp, a.kd) < 0 or a.every_steps < 1 or not 0 <= a.step <= 1 or not 0 <= a.raise_below <= a.lower_above <= 1:
-            raise ValueError(f"assist needs kp, kd >= 0, every_steps >= 1, step in [0, 1] and 0 <= raise_below <= lower_above <= 1, got {a}")
+        if (
+            min(a.kp, a.kd) < 0
+            or a.every_steps < 1
+            or not 0 <= a.step <= 1
+            or not 0 <= a.raise_below <= a.lower_above <= 1
+        ):
+            raise ValueError(
+                f"assist needs kp, kd >= 0, every_steps >= 1, step in [0, 1] and 0 <= raise_below <= lower_above <= 1, got {a}"
+            )
         if (a.kp or a.kd) and type(self).upright_direction is LeggedTask.upright_direction:
             raise ValueError(f"{type(self).__name__} declares no upright direction: assist.kp and assist.kd must be 0")
         self.cfg, self.robot = cfg, robot
@@ -265,7 +277,10 @@ class LeggedTask:
             ObsTerm(Field("base_ang_vel", Axial(), 0.25), lambda t: t.base_ang_vel),
             ObsTerm(Field("friction", Invariant()), lambda t: t.normalized(t.friction, dr.friction)),
             ObsTerm(Field("restitution", Invariant()), lambda t: t.normalized(t.restitution, dr.restitution)),
-            ObsTerm(Field("joint_friction", Joints(self.robot.symmetry, signed=False)), lambda t: t.normalized(t.joint_friction, dr.joint_friction)),
+            ObsTerm(
+                Field("joint_friction", Joints(self.robot.symmetry, signed=False)),
+                lambda t: t.normalized(t.joint_friction, dr.joint_friction),
+            ),
             ObsTerm(Field("com_offset", Polar()), lambda t: t.normalized(t.com_offset, dr.com_offset_xz)),
             ObsTerm(Field("added_mass", Invariant()), lambda t: t.normalized(t.added_mass, dr.added_mass)),
             ObsTerm(Field("contacts", Named(contact_bodies)), lambda t: t.contact(contact_bodies, 0.1)),
@@ -336,7 +351,9 @@ class LeggedTask:
         self.leg_of_joint = np.repeat(np.arange(len(r.legs)), len(r.joint_kinds))
         self.contact_names = list(r.contact_bodies)
         self.contact_slices = [self.sim.sensor_slice(f"contact_{b}") for b in self.contact_names]
-        self.foot_slices = {q: [self.sim.sensor_slice(f"{leg}_foot_{q}") for leg in r.legs] for q in ("pos", "linvel", "angvel")}
+        self.foot_slices = {
+            q: [self.sim.sensor_slice(f"{leg}_foot_{q}") for leg in r.legs] for q in ("pos", "linvel", "angvel")
+        }
         self.base_id = m.body(r.base_body).id
         self.sit_height = self._standing_height(self.sit_q)
         # joint-space reflection for mirroring states and parameters
@@ -427,7 +444,11 @@ class LeggedTask:
         on, draw = dr.enabled, self.draw_parameter
         self.friction = np.full(n, self.cfg.friction) if self.cfg.friction is not None else draw(dr.friction)
         self.restitution = draw(dr.restitution) if on else np.zeros(n)
-        self.added_mass = np.full(n, self.cfg.added_mass) if self.cfg.added_mass is not None else (draw(dr.added_mass) if on else np.zeros(n))
+        self.added_mass = (
+            np.full(n, self.cfg.added_mass)
+            if self.cfg.added_mass is not None
+            else (draw(dr.added_mass) if on else np.zeros(n))
+        )
         self.com_offset = np.zeros((n, 3))
         if on and not self.cfg.eval_mode:  # the reference evaluates with the CoM where it belongs
             self.com_offset[:, [0, 2]] = self.rng.uniform(*dr.com_offset_xz, (n, 2))
@@ -438,7 +459,12 @@ class LeggedTask:
         if on and dr.link_masses:
             for i, name in enumerate(self.contact_names):
                 link, mass = name.split("_")[-1], nominal[name]
-                lo, hi = {"hip": (0.0, 0.1), "thigh": (max(-0.05, -mass / 2), 0.05), "calf": (max(-0.05, -mass / 2), 0.05), "foot": (max(-0.01, -mass / 2), 0.01)}.get(link, (0.0, 0.0))
+                lo, hi = {
+                    "hip": (0.0, 0.1),
+                    "thigh": (max(-0.05, -mass / 2), 0.05),
+                    "calf": (max(-0.05, -mass / 2), 0.05),
+                    "foot": (max(-0.01, -mass / 2), 0.01),
+                }.get(link, (0.0, 0.0))
                 self.link_mass_offset[:, i] = self.rng.uniform(lo, hi, n)
         self.randomize_task_parameters()
         self._apply_physical_parameters()
@@ -735,7 +761,16 @@ class LeggedTask:
             return
         src = pool[self.rng.integers(len(pool), size=len(dst))]
         self.sim.set_state(dst, self.sim.qpos[src].copy(), self.sim.qvel[src].copy())
-        for name in ("actions", "last_actions", "older_actions", "last_joint_vel", "prev_joint_pos", "first_foot_pos", "start_pos", "history"):
+        for name in (
+            "actions",
+            "last_actions",
+            "older_actions",
+            "last_joint_vel",
+            "prev_joint_pos",
+            "first_foot_pos",
+            "start_pos",
+            "history",
+        ):
             getattr(self, name)[dst] = getattr(self, name)[src]
         self.episode_step[dst] = self.episode_step[src]
         self.gait_index[dst] = self.gait_index[src]
@@ -776,12 +811,19 @@ class LeggedTask:
         policy = self.history.reshape(self.num_envs, -1)
         return {
             "policy": policy.astype(np.float32),
-            "privileged": self._evaluate(self._privileged_terms, self._privileged_scales, noise=False).astype(np.float32),
+            "privileged": self._evaluate(self._privileged_terms, self._privileged_scales, noise=False).astype(
+                np.float32
+            ),
             "koopman": self.history[:, -1].astype(np.float32),
         }
 
     def _evaluate(self, terms: tuple[ObsTerm, ...], scales: np.ndarray, noise: bool) -> np.ndarray:
-        x = np.concatenate([np.asarray(t.compute(self), dtype=np.float64).reshape(self.num_envs, -1) for t in terms], axis=1) * scales
+        x = (
+            np.concatenate(
+                [np.asarray(t.compute(self), dtype=np.float64).reshape(self.num_envs, -1) for t in terms], axis=1
+            )
+            * scales
+        )
         if noise and self.cfg.randomization.observation_noise and not self.cfg.eval_mode:
             amp = self._frame_noise
             x = x + self.rng.uniform(-1.0, 1.0, x.shape) * amp
@@ -843,7 +885,11 @@ class LeggedTask:
     def training_state(self) -> dict:
         """What training has changed in the task (curricula, counters); episodes
         themselves restart on resume."""
-        return {"common_step": self.common_step, "curriculum_scale": self.curriculum_scale, "assist_scale": self.assist_scale}
+        return {
+            "common_step": self.common_step,
+            "curriculum_scale": self.curriculum_scale,
+            "assist_scale": self.assist_scale,
+        }
 
     def load_training_state(self, state: dict) -> None:
         self.common_step = int(state["common_step"])
@@ -863,12 +909,25 @@ def add_floor(spec: mujoco.MjSpec, friction: float = 1.0) -> None:
     """A ground plane that collides with the robot only (contype 1, conaffinity 2),
     with a checker texture so that motion shows in rendered videos."""
     spec.add_texture(
-        name="floor_checker", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-        rgb1=[0.25, 0.3, 0.35], rgb2=[0.15, 0.18, 0.22], width=256, height=256, mark=mujoco.mjtMark.mjMARK_EDGE, markrgb=[0.6, 0.6, 0.6],
+        name="floor_checker",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.25, 0.3, 0.35],
+        rgb2=[0.15, 0.18, 0.22],
+        width=256,
+        height=256,
+        mark=mujoco.mjtMark.mjMARK_EDGE,
+        markrgb=[0.6, 0.6, 0.6],
     )
     material = spec.add_material(name="floor", texrepeat=[2, 2], texuniform=True, reflectance=0.1)
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor_checker"
     spec.worldbody.add_geom(
-        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=1, conaffinity=2, friction=[friction, 0.005, 0.0001], material="floor"
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[0, 0, 0.05],
+        contype=1,
+        conaffinity=2,
+        friction=[friction, 0.005, 0.0001],
+        material="floor",
     )
     spec.worldbody.add_light(pos=[0, 0, 3], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)

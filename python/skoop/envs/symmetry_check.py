@@ -54,7 +54,9 @@ class SymmetryReport:
             f" {self.compared} pair-steps compared (tolerance {tol:g})"
         ]
         for e in self.errors:
-            lines.append(f"  {e.group:<12} max error {e.max_error:10.3e}   {'ok' if e.ok(tol) else 'WRONG'}   worst: {e.worst}")
+            lines.append(
+                f"  {e.group:<12} max error {e.max_error:10.3e}   {'ok' if e.ok(tol) else 'WRONG'}   worst: {e.worst}"
+            )
         lines.append(
             f"  terminations {'agree' if not self.termination_mismatches else f'DISAGREE in {self.termination_mismatches} pair-steps'}"
         )
@@ -66,7 +68,9 @@ class SymmetryReport:
 def _worst_field(layout: ObservationLayout, err: np.ndarray) -> tuple[float, str]:
     per_coord = err.max(axis=0)
     i = int(np.argmax(per_coord))
-    return float(per_coord[i]), f"{layout.field_at(i).name} (coordinate {i - layout.offsets[layout.fields.index(layout.field_at(i))]})"
+    return float(
+        per_coord[i]
+    ), f"{layout.field_at(i).name} (coordinate {i - layout.offsets[layout.fields.index(layout.field_at(i))]})"
 
 
 def _state_errors(task: LeggedTask, src: np.ndarray, dst: np.ndarray) -> tuple[float, str]:
@@ -89,7 +93,14 @@ def _state_errors(task: LeggedTask, src: np.ndarray, dst: np.ndarray) -> tuple[f
     return float(parts[name].max(initial=0.0)), name
 
 
-def check_symmetry(task_name: str, robot: str = "cyberdog2", pairs: int = 8, steps: int = 5, seed: int = 0, task: LeggedTask | None = None) -> SymmetryReport:
+def check_symmetry(
+    task_name: str,
+    robot: str = "cyberdog2",
+    pairs: int = 8,
+    steps: int = 5,
+    seed: int = 0,
+    task: LeggedTask | None = None,
+) -> SymmetryReport:
     """Run the check; `task` may be given pre-built (its env count must be even)."""
     if task is None:
         cfg = task_config(task_name)

@@ -29,14 +29,20 @@ class RslRlVecEnv:
         self.task.episode_step[:] = value.detach().cpu().numpy().astype(np.int64)
 
     def _obs(self, obs: dict[str, np.ndarray]) -> TensorDict:
-        return TensorDict({k: torch.from_numpy(v).to(self.device) for k, v in obs.items()}, batch_size=[self.num_envs], device=self.device)
+        return TensorDict(
+            {k: torch.from_numpy(v).to(self.device) for k, v in obs.items()},
+            batch_size=[self.num_envs],
+            device=self.device,
+        )
 
     def get_observations(self) -> TensorDict:
         return self._obs(self.task.last_obs)
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         if actions.shape != (self.num_envs, self.num_actions):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {self.num_actions}), got {tuple(actions.shape)}")
+            raise ValueError(
+                f"actions must have shape ({self.num_envs}, {self.num_actions}), got {tuple(actions.shape)}"
+            )
         obs, rewards, dones, time_outs, log = self.task.step(actions.detach().to("cpu", torch.float64).numpy())
         # per-episode arrays (termination flags) as tensors: rsl-rl-lib's logger averages them over the iteration
         log = {k: torch.from_numpy(v) if isinstance(v, np.ndarray) else v for k, v in log.items()}

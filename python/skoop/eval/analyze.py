@@ -84,7 +84,9 @@ def analyze(
     n = model.latent_dim
     result: dict = {
         "format": ANALYZE_FORMAT,
-        **run.identity(), "latent_dim": n, "horizon": horizon,
+        **run.identity(),
+        "latent_dim": n,
+        "horizon": horizon,
         "spectral_radius": spec.spectral_radius,
         "controllability": {k: ctrl[k] for k in ("rank", "rank_fraction", "cond", "cond_rank", "tol")},
         "eigenvalues": {"real": spec.eigenvalues.real, "imag": spec.eigenvalues.imag},
@@ -98,12 +100,21 @@ def analyze(
         if progress:
             progress(f"[analyze] {run.label}: recording {per_env * num_envs} episodes, {side} side")
         recorder = StateRecorder()
-        task, _ = run_episodes(run, eval_env_config(run.cfg, num_envs, seed, mirrored=side == "left", overrides=overrides), per_env, recorder)
+        task, _ = run_episodes(
+            run,
+            eval_env_config(run.cfg, num_envs, seed, mirrored=side == "left", overrides=overrides),
+            per_env,
+            recorder,
+        )
         data[side] = recorder.windows(horizon)
-        result["prediction"][side] = dataclasses.asdict(prediction_errors(model, normalizer, *data[side])) | {"windows": len(data[side][0])}
+        result["prediction"][side] = dataclasses.asdict(prediction_errors(model, normalizer, *data[side])) | {
+            "windows": len(data[side][0])
+        }
     reps = task.representations(C2)
     mirrored = mirror_windows(*data["right"], reps["koopman"], reps["actions"])
-    result["prediction"]["right_mirrored"] = dataclasses.asdict(prediction_errors(model, normalizer, *mirrored)) | {"windows": len(mirrored[0])}
+    result["prediction"]["right_mirrored"] = dataclasses.asdict(prediction_errors(model, normalizer, *mirrored)) | {
+        "windows": len(mirrored[0])
+    }
     data["right_mirrored"] = mirrored
     result["invariant_mode"] = {}
     for side, windows_of_side in data.items():
@@ -111,7 +122,9 @@ def analyze(
         result["invariant_mode"][side] = {"full": ab.full, "removed": ab.removed, "only": ab.only}
     result["invariant_mode"] |= {"eigenvalue": [ab.eigenvalue.real, ab.eigenvalue.imag], "abs": abs(ab.eigenvalue)}
     out = run.run_dir / "eval"
-    plots.eigenvalues([(f"{run.cfg.algo} (n={n})", spec.eigenvalues)], out / "eigenvalues.png", f"eigenvalues of A, {run.label}")
+    plots.eigenvalues(
+        [(f"{run.cfg.algo} (n={n})", spec.eigenvalues)], out / "eigenvalues.png", f"eigenvalues of A, {run.label}"
+    )
     save_json(result, out / "analyze.json")
     return result
 

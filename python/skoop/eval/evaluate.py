@@ -112,11 +112,15 @@ def summarize(task: LeggedTask, outcomes: dict[str, np.ndarray]) -> dict:
     duration = outcomes["length"] * task.dt
     # per-episode CoT explodes for episodes that barely move: only those that travelled count
     moved = outcomes["travel"] >= COT_MIN_TRAVEL
-    cot = np.where(moved, metrics.cost_of_transport(outcomes["mean_power"], duration, outcomes["mass"], outcomes["travel"]), np.nan)
+    cot = np.where(
+        moved, metrics.cost_of_transport(outcomes["mean_power"], duration, outcomes["mass"], outcomes["travel"]), np.nan
+    )
     out["cost_of_transport"] = metrics.mean_std(cot)[0]
     out["cost_of_transport_episodes"] = int(moved.sum())
     # why the episodes ended: the share each termination term (or the time-out) ended, several may at once
-    out["ended_by"] = {k.removeprefix("ended_by_"): float(np.mean(v)) for k, v in outcomes.items() if k.startswith("ended_by_")}
+    out["ended_by"] = {
+        k.removeprefix("ended_by_"): float(np.mean(v)) for k, v in outcomes.items() if k.startswith("ended_by_")
+    }
     if "mean_v_xy_sq_error" in outcomes:
         w = outcomes["length"] / outcomes["length"].sum()  # per-step MSE over all steps
         out["tracking_mse_v_xy"] = float(np.sum(w * outcomes["mean_v_xy_sq_error"]))
@@ -124,7 +128,9 @@ def summarize(task: LeggedTask, outcomes: dict[str, np.ndarray]) -> dict:
     if "success" in outcomes:
         ok = outcomes["success"] > 0
         out["success_rate"] = float(np.mean(ok))
-        out["success_rate_se"] = float(np.sqrt(out["success_rate"] * (1 - out["success_rate"]) / n))  # binomial standard error
+        out["success_rate_se"] = float(
+            np.sqrt(out["success_rate"] * (1 - out["success_rate"]) / n)
+        )  # binomial standard error
         out["time_to_completion_s"] = float(np.mean(outcomes["time_to_open"][ok])) if ok.any() else math.nan
         # the reference's: the successful episodes' whole length
         out["episode_length_success_s"] = float(np.mean(outcomes["length"][ok]) * task.dt) if ok.any() else math.nan
@@ -163,8 +169,11 @@ def evaluate(
     num_envs = min(num_envs, episodes)
     per_env = math.ceil(episodes / num_envs)
     result: dict = {
-        **run.identity(), "ood": ood,
-        "episodes_per_side": per_env * num_envs, "eval_seed": seed, "sides": {},
+        **run.identity(),
+        "ood": ood,
+        "episodes_per_side": per_env * num_envs,
+        "eval_seed": seed,
+        "sides": {},
     }
     out_dir = run.run_dir / "eval"
     suffix = "_ood" if ood else ""
@@ -174,20 +183,39 @@ def evaluate(
         progress(f"[eval] {run.cfg.task}'s mirrored task is the task itself: evaluating one side")
     for s in sides:
         if progress:
-            progress(f"[eval] {run.label}: {s} side{' (OOD start)' if ood else ''}, {per_env * num_envs} episodes in {num_envs} envs")
+            progress(
+                f"[eval] {run.label}: {s} side{' (OOD start)' if ood else ''}, {per_env * num_envs} episodes in {num_envs} envs"
+            )
         env_cfg = eval_env_config(run.cfg, num_envs, seed, mirrored=s == "left", ood=ood, overrides=overrides)
-        recorder = GaitRecorder.for_robot(get_robot(run.cfg.robot), gait_window[1]) if run.cfg.task == "stand-dance" else None
+        recorder = (
+            GaitRecorder.for_robot(get_robot(run.cfg.robot), gait_window[1]) if run.cfg.task == "stand-dance" else None
+        )
         task, outcomes = run_episodes(run, env_cfg, per_env, recorder, _every_tenth(progress))
         summary = summarize(task, outcomes)
         if recorder is not None:
             summary["gait"] = recorder.metrics(lag, gait_window) | {"lag_steps": lag, "window_steps": list(gait_window)}
             out_dir.mkdir(parents=True, exist_ok=True)
-            np.savez_compressed(out_dir / f"gait_{s}{suffix}.npz", traces=recorder.traces, complete=recorder.complete(), joints=np.array(list(recorder.joint_index)), dt=task.dt)
+            np.savez_compressed(
+                out_dir / f"gait_{s}{suffix}.npz",
+                traces=recorder.traces,
+                complete=recorder.complete(),
+                joints=np.array(list(recorder.joint_index)),
+                dt=task.dt,
+            )
             env = int(recorder.complete()[0]) if len(recorder.complete()) else 0
-            plots.joint_angles(recorder.traces[env], list(recorder.joint_index), task.dt, gait_window, out_dir / f"joint_angles_{s}{suffix}.png", f"{run.label}, {s} turn, env {env}")
+            plots.joint_angles(
+                recorder.traces[env],
+                list(recorder.joint_index),
+                task.dt,
+                gait_window,
+                out_dir / f"joint_angles_{s}{suffix}.png",
+                f"{run.label}, {s} turn, env {env}",
+            )
         result["sides"][s] = summary
     if set(result["sides"]) == {"right", "left"} and "success_rate" in result["sides"]["right"]:
-        result["symmetry_index"] = metrics.symmetry_index(result["sides"]["right"]["success_rate"], result["sides"]["left"]["success_rate"])
+        result["symmetry_index"] = metrics.symmetry_index(
+            result["sides"]["right"]["success_rate"], result["sides"]["left"]["success_rate"]
+        )
     save_json(result, out_dir / f"eval{suffix}.json")
     return result
 
@@ -211,7 +239,9 @@ def _num(x: float, fmt: str) -> str:
 
 def format_result(result: dict) -> str:
     """A few readable lines for the terminal."""
-    lines = [f"{result['task']} / {result['algo']} (seed {result['seed']}, {result['checkpoint']}, {result['episodes_per_side']} episodes per side{', OOD start' if result['ood'] else ''})"]
+    lines = [
+        f"{result['task']} / {result['algo']} (seed {result['seed']}, {result['checkpoint']}, {result['episodes_per_side']} episodes per side{', OOD start' if result['ood'] else ''})"
+    ]
     for s, r in result["sides"].items():
         parts = [f"return {r['mean_return']:.3f}", f"length {r['mean_length_s']:.1f} s"]
         if "success_rate" in r:
@@ -224,10 +254,16 @@ def format_result(result: dict) -> str:
             parts += [f"MSE v_xy {r['tracking_mse_v_xy']:.4f}", f"w_z {r['tracking_mse_w_z']:.4f}"]
         ended = {k: v for k, v in r.get("ended_by", {}).items() if v > 0 and not k.startswith("contact_")}
         if ended:
-            parts.append("ended by " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(ended.items(), key=lambda kv: -kv[1])))
+            parts.append(
+                "ended by " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in sorted(ended.items(), key=lambda kv: -kv[1]))
+            )
         if "gait" in r and r["gait"]["envs"]:
             g = r["gait"]
-            parts += [f"phase MAE {g['phase_mae']:.3f}", f"dtheta {g['delta_theta']:.3f}", f"dtheta_diff {g['delta_theta_diff']:.3f} ({g['envs']} envs)"]
+            parts += [
+                f"phase MAE {g['phase_mae']:.3f}",
+                f"dtheta {g['delta_theta']:.3f}",
+                f"dtheta_diff {g['delta_theta_diff']:.3f} ({g['envs']} envs)",
+            ]
         elif "gait" in r:
             parts.append("gait: no episode lasted the window")
         lines.append(f"  {s:>5}: " + ", ".join(parts))

@@ -20,7 +20,9 @@ def symmetry_index(success_right: float, success_left: float) -> float:
     return math.nan if total == 0 else 200.0 * abs(success_right - success_left) / total
 
 
-def cost_of_transport(mean_power: np.ndarray, duration: np.ndarray, mass: np.ndarray, distance: np.ndarray) -> np.ndarray:
+def cost_of_transport(
+    mean_power: np.ndarray, duration: np.ndarray, mass: np.ndarray, distance: np.ndarray
+) -> np.ndarray:
     """Mechanical CoT = integral |tau . qdot| dt / (m g d) per episode; NaN
     where the robot did not move forward (d <= 0), where the ratio means nothing.
     The reference divided by a hard-coded 15 kg; we use each env's actual mass."""
@@ -51,7 +53,11 @@ def gait_metrics(q_left: np.ndarray, q_right: np.ndarray, lag: int) -> dict[str,
     and delta theta_diff (|range_L - range_R|) of one joint's left/right traces."""
     amp_l = float(np.ptp(q_left))
     amp_r = float(np.ptp(q_right))
-    return {"phase_mae": phase_mae(q_left, q_right, lag), "delta_theta": (amp_l + amp_r) / 2, "delta_theta_diff": abs(amp_l - amp_r)}
+    return {
+        "phase_mae": phase_mae(q_left, q_right, lag),
+        "delta_theta": (amp_l + amp_r) / 2,
+        "delta_theta_diff": abs(amp_l - amp_r),
+    }
 
 
 def mean_std(values) -> tuple[float, float]:
@@ -64,7 +70,7 @@ def mean_std(values) -> tuple[float, float]:
 
 
 def format_mean_std(values, digits: int = 3) -> str:
-    """"m ± s" over the finite values ("m" for one value), "(k/n)" appended
+    """ "m ± s" over the finite values ("m" for one value), "(k/n)" appended
     when only k of the n values are finite; "∞" if all are +inf, "∞ in k/n"
     before the finite ones' summary if some are, "n/a" if none is a number."""
     v = np.asarray(list(values), dtype=np.float64)
@@ -77,5 +83,9 @@ def format_mean_std(values, digits: int = 3) -> str:
     finite = v[np.isfinite(v)]
     if finite.size == 0:
         return "n/a"
-    text = f"{finite.mean():.{digits}g}" if finite.size == 1 else f"{finite.mean():.{digits}g} ± {finite.std():.{digits - 1}g}"
+    text = (
+        f"{finite.mean():.{digits}g}"
+        if finite.size == 1
+        else f"{finite.mean():.{digits}g} ± {finite.std():.{digits - 1}g}"
+    )
     return text if finite.size == v.size else f"{text} ({finite.size}/{v.size})"

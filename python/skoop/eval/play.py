@@ -25,7 +25,13 @@ class RenderingUnavailable(RuntimeError):
 
 def _renders(backend: str) -> tuple[bool, str]:
     try:
-        res = subprocess.run([sys.executable, "-c", _PROBE], env=os.environ | {"MUJOCO_GL": backend}, capture_output=True, text=True, timeout=120)
+        res = subprocess.run(
+            [sys.executable, "-c", _PROBE],
+            env=os.environ | {"MUJOCO_GL": backend},
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     except subprocess.TimeoutExpired:
         return False, "timed out"
     last = (res.stderr.strip().splitlines() or [""])[-1]
@@ -43,7 +49,9 @@ def choose_gl_backend() -> str:
             return backend
         tried.append(f"{backend}: {why}")
     raise RenderingUnavailable(
-        "no OpenGL backend for offscreen rendering (" + "; ".join(tried) + "). Install a software one, e.g. on Debian/Ubuntu"
+        "no OpenGL backend for offscreen rendering ("
+        + "; ".join(tried)
+        + "). Install a software one, e.g. on Debian/Ubuntu"
         " `apt-get install libegl1 libgl1-mesa-dri` (then MUJOCO_GL=egl) or `apt-get install libosmesa6` (MUJOCO_GL=osmesa)"
     )
 
@@ -69,7 +77,15 @@ def write_video(frames: list, path: Path, fps: float) -> Path:
     return path
 
 
-def play(run_dir: Path, side: str = "right", video: Path | None = None, seconds: float = 10.0, width: int = 640, height: int = 480, seed: int = 0) -> Path:
+def play(
+    run_dir: Path,
+    side: str = "right",
+    video: Path | None = None,
+    seconds: float = 10.0,
+    width: int = 640,
+    height: int = 480,
+    seed: int = 0,
+) -> Path:
     """Render `seconds` of the policy; returns the video's path (default
     RUN_DIR/eval/play_<side>.mp4). ``side="both"`` puts the task and its mirror
     image side by side (the same seed, so the same draws mirrored where the
@@ -90,7 +106,9 @@ def play(run_dir: Path, side: str = "right", video: Path | None = None, seconds:
     sides = ("right", "left") if side == "both" else (side,)
     clips = [_render(run, s, seconds, width, height, seed) for s in sides]
     frames = [np.concatenate(f, axis=1) for f in zip(*clips)]
-    print(f"[play] {run.label}, {' and '.join(sides)}: {len(frames)} frames rendered with MUJOCO_GL={backend}", flush=True)
+    print(
+        f"[play] {run.label}, {' and '.join(sides)}: {len(frames)} frames rendered with MUJOCO_GL={backend}", flush=True
+    )
     return write_video(frames, video, 1.0 / run.policy_dt)
 
 
@@ -102,9 +120,16 @@ def _render(run, side: str, seconds: float, width: int, height: int, seed: int) 
     from skoop.eval.evaluate import command_overrides
     from skoop.eval.run import eval_env_config
 
-    task = make_task(run.cfg.task, eval_env_config(run.cfg, 1, seed, mirrored=side == "left", overrides=command_overrides(run.cfg.task)), run.cfg.robot)
+    task = make_task(
+        run.cfg.task,
+        eval_env_config(run.cfg, 1, seed, mirrored=side == "left", overrides=command_overrides(run.cfg.task)),
+        run.cfg.robot,
+    )
     model = task.model
-    model.vis.global_.offwidth, model.vis.global_.offheight = max(width, model.vis.global_.offwidth), max(height, model.vis.global_.offheight)
+    model.vis.global_.offwidth, model.vis.global_.offheight = (
+        max(width, model.vis.global_.offwidth),
+        max(height, model.vis.global_.offheight),
+    )
     data = mujoco.MjData(model)
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE

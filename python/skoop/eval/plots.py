@@ -25,7 +25,9 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def joint_angles(traces: np.ndarray, names: list[str], dt: float, window: tuple[int, int], path: Path, title: str) -> Path:
+def joint_angles(
+    traces: np.ndarray, names: list[str], dt: float, window: tuple[int, int], path: Path, title: str
+) -> Path:
     """Rear-leg joint angles over time, left against right, one panel per joint kind."""
     plt = _pyplot()
     kinds = list(dict.fromkeys(n.split("_", 1)[1] for n in names))  # in order of appearance
@@ -34,7 +36,12 @@ def joint_angles(traces: np.ndarray, names: list[str], dt: float, window: tuple[
     label = {"thigh": "hip pitch (thigh)", "calf": "knee (calf)"}
     for ax, kind in zip(axes[:, 0], kinds):
         for leg, style in (("RL", "-"), ("RR", "--")):
-            ax.plot(t, np.degrees(traces[:, names.index(f"{leg}_{kind}")]), style, label=f"{leg} ({'left' if leg == 'RL' else 'right'})")
+            ax.plot(
+                t,
+                np.degrees(traces[:, names.index(f"{leg}_{kind}")]),
+                style,
+                label=f"{leg} ({'left' if leg == 'RL' else 'right'})",
+            )
         ax.axvspan(window[0] * dt, min(window[1], traces.shape[0]) * dt, color="0.9", zorder=0, label="metric window")
         ax.set_ylabel(f"{label.get(kind, kind)} [deg]")
         ax.grid(alpha=0.3)
@@ -69,7 +76,9 @@ def eigenvalues(series: list[tuple[str, np.ndarray]], path: Path, title: str) ->
     return _save(fig, path)
 
 
-def curves_with_bands(curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], path: Path, title: str, xlabel: str, ylabel: str) -> Path:
+def curves_with_bands(
+    curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], path: Path, title: str, xlabel: str, ylabel: str
+) -> Path:
     """One line per label: the mean over its runs (seeds) on the iterations
     all of them logged, with a +-1 std band."""
     plt = _pyplot()

@@ -52,7 +52,9 @@ def find_runs(paths: list[Path]) -> list[Path]:
     return sorted(set(found))
 
 
-def read_scalars(run_dir: Path, tags: tuple[str, ...] = (REWARD_TAG, SUCCESS_TAG)) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def read_scalars(
+    run_dir: Path, tags: tuple[str, ...] = (REWARD_TAG, SUCCESS_TAG)
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
@@ -121,7 +123,7 @@ def _iterations(run_dir: Path) -> str:
 
 
 def _sides(records: list[RunRecord], *keys, scale: float = 1.0, digits: int = 3) -> str:
-    """"right / left" cells of an evaluation value."""
+    """ "right / left" cells of an evaluation value."""
     right = _cell(records, "eval", "sides", "right", *keys, scale=scale, digits=digits)
     left = _cell(records, "eval", "sides", "left", *keys, scale=scale, digits=digits)
     return f"{right} / {left}"
@@ -143,8 +145,15 @@ def report(paths: list[Path], out: Path) -> Path:
     by_task: dict[str, dict[str, list[RunRecord]]] = defaultdict(lambda: defaultdict(list))
     for r in records:
         by_task[r.task][r.algo].append(r)
-    md = ["# skoop report", "", f"{len(records)} run(s); mean ± std over seeds (population std); n/a: not measured for any seed.", ""]
-    missing = sorted({f"`skoop {command} {r.path}`" for r in records for command, key in _expected(r) if key not in r.results})
+    md = [
+        "# skoop report",
+        "",
+        f"{len(records)} run(s); mean ± std over seeds (population std); n/a: not measured for any seed.",
+        "",
+    ]
+    missing = sorted(
+        {f"`skoop {command} {r.path}`" for r in records for command, key in _expected(r) if key not in r.results}
+    )
     for task, algos in sorted(by_task.items()):
         order = _order(algos)
         md += [f"## {task}", ""]
@@ -158,62 +167,135 @@ def report(paths: list[Path], out: Path) -> Path:
         md += ["### Training", ""] + _table(["variant", "seeds", "iterations", "final mean return"], rows) + [""]
         curves = {a: [r.scalars[REWARD_TAG] for r in algos[a] if REWARD_TAG in r.scalars] for a in order}
         if any(curves.values()):
-            png = plots.curves_with_bands(curves, out / f"{task}_reward.png", f"{task}: mean episode return", "iteration", "mean return (clipped reward sum)")
+            png = plots.curves_with_bands(
+                curves,
+                out / f"{task}_reward.png",
+                f"{task}: mean episode return",
+                "iteration",
+                "mean return (clipped reward sum)",
+            )
             md += [f"![reward curves]({png.name})", ""]
         # evaluation
         if any("eval" in r.results for rs in algos.values() for r in rs):
             if task == "push-door":
-                header = ["variant", "SR right [%]", "SR left [%]", "SI [%]", "TTC right / left [s]", "CoT right / left (successes)", "OOD SR right [%]", "OOD SR left [%]", "OOD SI [%]"]
-                rows = [[a,
-                         _cell(algos[a], "eval", "sides", "right", "success_rate", scale=100),
-                         _cell(algos[a], "eval", "sides", "left", "success_rate", scale=100),
-                         _cell(algos[a], "eval", "symmetry_index"),
-                         _sides(algos[a], "time_to_completion_s"),
-                         _sides(algos[a], "cost_of_transport_success"),
-                         _cell(algos[a], "eval_ood", "sides", "right", "success_rate", scale=100),
-                         _cell(algos[a], "eval_ood", "sides", "left", "success_rate", scale=100),
-                         _cell(algos[a], "eval_ood", "symmetry_index")] for a in order]
+                header = [
+                    "variant",
+                    "SR right [%]",
+                    "SR left [%]",
+                    "SI [%]",
+                    "TTC right / left [s]",
+                    "CoT right / left (successes)",
+                    "OOD SR right [%]",
+                    "OOD SR left [%]",
+                    "OOD SI [%]",
+                ]
+                rows = [
+                    [
+                        a,
+                        _cell(algos[a], "eval", "sides", "right", "success_rate", scale=100),
+                        _cell(algos[a], "eval", "sides", "left", "success_rate", scale=100),
+                        _cell(algos[a], "eval", "symmetry_index"),
+                        _sides(algos[a], "time_to_completion_s"),
+                        _sides(algos[a], "cost_of_transport_success"),
+                        _cell(algos[a], "eval_ood", "sides", "right", "success_rate", scale=100),
+                        _cell(algos[a], "eval_ood", "sides", "left", "success_rate", scale=100),
+                        _cell(algos[a], "eval_ood", "symmetry_index"),
+                    ]
+                    for a in order
+                ]
             else:
                 header = ["variant", "return right", "return left", "MSE v_xy", "MSE w_z"]
-                rows = [[a,
-                         _cell(algos[a], "eval", "sides", "right", "mean_return"),
-                         _cell(algos[a], "eval", "sides", "left", "mean_return"),
-                         _cell(algos[a], "eval", "sides", "right", "tracking_mse_v_xy"),
-                         _cell(algos[a], "eval", "sides", "right", "tracking_mse_w_z")] for a in order]
+                rows = [
+                    [
+                        a,
+                        _cell(algos[a], "eval", "sides", "right", "mean_return"),
+                        _cell(algos[a], "eval", "sides", "left", "mean_return"),
+                        _cell(algos[a], "eval", "sides", "right", "tracking_mse_v_xy"),
+                        _cell(algos[a], "eval", "sides", "right", "tracking_mse_w_z"),
+                    ]
+                    for a in order
+                ]
             md += ["### Evaluation (`skoop eval`)", ""] + _table(header, rows) + [""]
             if task == "stand-dance":
                 header = ["variant", "phase MAE [rad]", "Δθ [rad]", "Δθ_diff [rad]", "envs in window"]
-                rows = [[a] + [_sides(algos[a], "gait", k) for k in ("phase_mae", "delta_theta", "delta_theta_diff", "envs")] for a in order]
-                md += ["### Gait (rear hip pitch and knee, steady-state window), right turn / left turn", ""] + _table(header, rows) + [""]
+                rows = [
+                    [a]
+                    + [_sides(algos[a], "gait", k) for k in ("phase_mae", "delta_theta", "delta_theta_diff", "envs")]
+                    for a in order
+                ]
+                md += (
+                    ["### Gait (rear hip pitch and knee, steady-state window), right turn / left turn", ""]
+                    + _table(header, rows)
+                    + [""]
+                )
                 for a in order:
                     r0 = next((r for r in algos[a] if (r.path / "eval" / "gait_right.npz").is_file()), None)
                     if r0 is not None:
                         d = np.load(r0.path / "eval" / "gait_right.npz")
                         env = int(d["complete"][0]) if len(d["complete"]) else 0
-                        window = tuple(_get(r0.results, "eval", "sides", "right", "gait", "window_steps") or GAIT_WINDOW)
-                        png = plots.joint_angles(d["traces"][env], [str(j) for j in d["joints"]], float(d["dt"]), window, out / f"{task}_{a}_joint_angles.png", f"{task} / {a} (seed {r0.seed}): rear legs, env {env}")
+                        window = tuple(
+                            _get(r0.results, "eval", "sides", "right", "gait", "window_steps") or GAIT_WINDOW
+                        )
+                        png = plots.joint_angles(
+                            d["traces"][env],
+                            [str(j) for j in d["joints"]],
+                            float(d["dt"]),
+                            window,
+                            out / f"{task}_{a}_joint_angles.png",
+                            f"{task} / {a} (seed {r0.seed}): rear legs, env {env}",
+                        )
                         md += [f"![{a} joint angles]({png.name})", ""]
         # Koopman analysis
         koop = [a for a in order if any("analyze" in r.results for r in algos[a])]
         if koop:
-            header = ["variant", "\\|λ(A)\\|max", "\\|λ\\| of the invariant mode", "κ(C)", "κ controllable part", "rank(C)/n"]
-            rows = [[a,
-                     _cell(algos[a], "analyze", "spectral_radius", digits=4),
-                     _cell(algos[a], "analyze", "invariant_mode", "abs", digits=4),
-                     _cell(algos[a], "analyze", "controllability", "cond"),
-                     _cell(algos[a], "analyze", "controllability", "cond_rank"),
-                     _cell(algos[a], "analyze", "controllability", "rank_fraction")] for a in koop]
-            md += ["### Koopman model (`skoop analyze`)", "", "κ(C) is ∞ when rank(C) < n.", ""] + _table(header, rows) + [""]
+            header = [
+                "variant",
+                "\\|λ(A)\\|max",
+                "\\|λ\\| of the invariant mode",
+                "κ(C)",
+                "κ controllable part",
+                "rank(C)/n",
+            ]
+            rows = [
+                [
+                    a,
+                    _cell(algos[a], "analyze", "spectral_radius", digits=4),
+                    _cell(algos[a], "analyze", "invariant_mode", "abs", digits=4),
+                    _cell(algos[a], "analyze", "controllability", "cond"),
+                    _cell(algos[a], "analyze", "controllability", "cond_rank"),
+                    _cell(algos[a], "analyze", "controllability", "rank_fraction"),
+                ]
+                for a in koop
+            ]
+            md += (
+                ["### Koopman model (`skoop analyze`)", "", "κ(C) is ∞ when rank(C) < n.", ""]
+                + _table(header, rows)
+                + [""]
+            )
             # prediction errors per side, as the paper's Table IV (state errors in the state's units)
-            header = ["variant", "trajectories", "reconstruction", "1-step latent", "H-step state", "window state", "inv. mode removed", "inv. mode only"]
+            header = [
+                "variant",
+                "trajectories",
+                "reconstruction",
+                "1-step latent",
+                "H-step state",
+                "window state",
+                "inv. mode removed",
+                "inv. mode only",
+            ]
             rows = []
             for a in koop:
                 for side in ("right", "left", "right_mirrored"):
                     if all(_get(r.results, "analyze", "prediction", side) is None for r in algos[a]):
                         continue
-                    rows.append([a, side.replace("_", " ")]
-                                + [_cell(algos[a], "analyze", "prediction", side, k) for k in ("reconstruction", "latent_one_step", "state_h_step", "state_window")]
-                                + [_cell(algos[a], "analyze", "invariant_mode", side, k) for k in ("removed", "only")])
+                    rows.append(
+                        [a, side.replace("_", " ")]
+                        + [
+                            _cell(algos[a], "analyze", "prediction", side, k)
+                            for k in ("reconstruction", "latent_one_step", "state_h_step", "state_window")
+                        ]
+                        + [_cell(algos[a], "analyze", "invariant_mode", side, k) for k in ("removed", "only")]
+                    )
             md += ["Mean squared prediction errors, states in their own units:", ""] + _table(header, rows) + [""]
             series = []
             for a in koop:
@@ -225,20 +307,40 @@ def report(paths: list[Path], out: Path) -> Path:
         # sim-to-sim
         s2s = [a for a in order if any("sim2sim" in r.results for r in algos[a])]
         if s2s:
-            md += ["### Sim-to-sim tracking MSE (`skoop sim2sim`): v_xy / w_z (episodes survived)", "",
-                   "A policy that falls early is tracked over fewer steps: read the MSE with the survival.", ""]
+            md += [
+                "### Sim-to-sim tracking MSE (`skoop sim2sim`): v_xy / w_z (episodes survived)",
+                "",
+                "A policy that falls early is tracked over fewer steps: read the MSE with the survival.",
+                "",
+            ]
             first = next(r for a in s2s for r in algos[a] if "sim2sim" in r.results).results["sim2sim"]["grid"]
             have = {a: [r for r in algos[a] if "sim2sim" in r.results] for a in s2s}  # seeds measured
-            columns = [a if len(have[a]) == len(algos[a]) else f"{a} ({len(have[a])}/{len(algos[a])} seeds)" for a in s2s]
+            columns = [
+                a if len(have[a]) == len(algos[a]) else f"{a} ({len(have[a])}/{len(algos[a])} seeds)" for a in s2s
+            ]
             for simulation, grid in first.items():
                 conds = [c for c in grid if c != "settings"]
-                rows = [[c] + [
-                    f"{_cell(have[a], 'sim2sim', 'grid', simulation, c, 'mse_v_xy')} / {_cell(have[a], 'sim2sim', 'grid', simulation, c, 'mse_w_z')}"
-                    f" ({_cell(have[a], 'sim2sim', 'grid', simulation, c, 'survived', scale=100, digits=2)} %)"
-                    for a in s2s] for c in conds]
+                rows = [
+                    [c]
+                    + [
+                        f"{_cell(have[a], 'sim2sim', 'grid', simulation, c, 'mse_v_xy')} / {_cell(have[a], 'sim2sim', 'grid', simulation, c, 'mse_w_z')}"
+                        f" ({_cell(have[a], 'sim2sim', 'grid', simulation, c, 'survived', scale=100, digits=2)} %)"
+                        for a in s2s
+                    ]
+                    for c in conds
+                ]
                 md += [f"{simulation} simulation", ""] + _table(["condition"] + columns, rows) + [""]
     if missing:
-        md += ["## Not measured yet", "", "These runs have no evaluation results, or ones an older skoop wrote in other units; run:", ""] + [f"- {m}" for m in missing] + [""]
+        md += (
+            [
+                "## Not measured yet",
+                "",
+                "These runs have no evaluation results, or ones an older skoop wrote in other units; run:",
+                "",
+            ]
+            + [f"- {m}" for m in missing]
+            + [""]
+        )
     path = out / "report.md"
     path.write_text("\n".join(md))
     return path

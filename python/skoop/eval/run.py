@@ -51,8 +51,12 @@ class LoadedRun:
     def identity(self) -> dict:
         """Which run and checkpoint a result is about: the head of every result file."""
         return {
-            "run": str(self.run_dir), "task": self.cfg.task, "algo": self.cfg.algo, "seed": self.cfg.seed,
-            "checkpoint": self.checkpoint, "iteration": self.iteration + 1,
+            "run": str(self.run_dir),
+            "task": self.cfg.task,
+            "algo": self.cfg.algo,
+            "seed": self.cfg.seed,
+            "checkpoint": self.checkpoint,
+            "iteration": self.iteration + 1,
         }
 
     def policy(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -80,10 +84,21 @@ def load_run(run_dir: Path | str, checkpoint: Path | None = None) -> LoadedRun:
         trainer.model.load_state_dict(saved["model"])
         trainer.normalizer.load_state_dict(saved["normalizer"])
         model, normalizer = trainer.model.eval(), trainer.normalizer
-    return LoadedRun(run_dir, cfg, actor, model, normalizer, info["checkpoint"], int(info["iteration"]), float(task.model.opt.timestep))
+    return LoadedRun(
+        run_dir,
+        cfg,
+        actor,
+        model,
+        normalizer,
+        info["checkpoint"],
+        int(info["iteration"]),
+        float(task.model.opt.timestep),
+    )
 
 
-def eval_env_config(cfg: TrainConfig, num_envs: int, seed: int, mirrored: bool = False, ood: bool = False, overrides: list[str] = ()) -> LeggedConfig:
+def eval_env_config(
+    cfg: TrainConfig, num_envs: int, seed: int, mirrored: bool = False, ood: bool = False, overrides: list[str] = ()
+) -> LeggedConfig:
     """The run's environment in evaluation mode; `mirrored` gives the mirrored
     task (left door, mirrored commands); `overrides` are env.* key=value settings."""
     if num_envs < 1:
@@ -98,7 +113,7 @@ def eval_env_config(cfg: TrainConfig, num_envs: int, seed: int, mirrored: bool =
 
 
 def sides_to_run(env_cfg: LeggedConfig, side: str) -> tuple[str, ...]:
-    """"both" means right and left, unless the mirrored task is the task itself
+    """ "both" means right and left, unless the mirrored task is the task itself
     (every draw symmetric, as walk-slope's): then the left side would only
     repeat the right one."""
     if side not in ("right", "left", "both"):

@@ -36,7 +36,14 @@ CONDITIONS: dict[str, list[str]] = {
     "armature 0.005": ["env.armature=0.005"],
 }
 DIFFERENT_TIMESTEP = 0.002
-DIFFERENT_PHYSICS = ["env.physics.integrator=RK4", "env.physics.cone=elliptic", "env.physics.solver=CG", "env.physics.iterations=100", "env.physics.ls_iterations=50", "env.physics.impratio=10"]
+DIFFERENT_PHYSICS = [
+    "env.physics.integrator=RK4",
+    "env.physics.cone=elliptic",
+    "env.physics.solver=CG",
+    "env.physics.iterations=100",
+    "env.physics.ls_iterations=50",
+    "env.physics.impratio=10",
+]
 #: commands per task: v_x, v_y, heading offset added every resample
 COMMANDS = {"stand-dance": STAND_DANCE_COMMANDS, "walk-slope": (0.3, 0.0, 0.0)}
 
@@ -76,7 +83,9 @@ def sim2sim(
         raise ValueError(f"--seconds must be positive, got {seconds}")
     run = run or load_run(run_dir)
     if run.cfg.task not in COMMANDS:
-        raise ValueError(f"sim2sim measures command tracking, which {run.cfg.task} has none of: use stand-dance or walk-slope")
+        raise ValueError(
+            f"sim2sim measures command tracking, which {run.cfg.task} has none of: use stand-dance or walk-slope"
+        )
     names = list(CONDITIONS) if conditions is None else list(conditions)
     unknown = [c for c in names if c not in CONDITIONS]
     if unknown:
@@ -89,8 +98,11 @@ def sim2sim(
         "env.commands.resample_s=10.0",
     ]
     result: dict = {
-        **run.identity(), "episode_s": seconds, "envs": num_envs,
-        "commands": {"v_x": vx, "v_y": vy, "heading_step_rad": turn, "every_s": 10.0}, "grid": {},
+        **run.identity(),
+        "episode_s": seconds,
+        "envs": num_envs,
+        "commands": {"v_x": vx, "v_y": vy, "heading_step_rad": turn, "every_s": 10.0},
+        "grid": {},
     }
     for simulation in simulations:
         sim_over = simulation_overrides(run, simulation)
@@ -112,11 +124,15 @@ def sim2sim(
 
 
 def format_result(r: dict) -> str:
-    lines = [f"{r['task']} / {r['algo']} (seed {r['seed']}, {r['checkpoint']}): tracking MSE over {r['episode_s']:.0f} s episodes, {r['envs']} envs"]
+    lines = [
+        f"{r['task']} / {r['algo']} (seed {r['seed']}, {r['checkpoint']}): tracking MSE over {r['episode_s']:.0f} s episodes, {r['envs']} envs"
+    ]
     for simulation, grid in r["grid"].items():
         lines.append(f"  {simulation} simulation        MSE v_xy    MSE w_z   survived   mean length")
         for name, g in grid.items():
             if name == "settings":
                 continue
-            lines.append(f"    {name:<20} {g['mse_v_xy']:>9.4f} {g['mse_w_z']:>10.4f} {100 * g['survived']:>9.0f} % {g['mean_length_s']:>10.1f} s")
+            lines.append(
+                f"    {name:<20} {g['mse_v_xy']:>9.4f} {g['mse_w_z']:>10.4f} {100 * g['survived']:>9.0f} % {g['mean_length_s']:>10.1f} s"
+            )
     return "\n".join(lines)

@@ -106,7 +106,11 @@ def sweep(
                 log = open(job.run_dir / "train.log", "a")  # noqa: SIM115 (closed with the process)
                 # a session of its own: Ctrl-C reaches the sweep only, which forwards one stop signal
                 job.process = subprocess.Popen(
-                    cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"PYTHONUNBUFFERED": "1"}, start_new_session=True
+                    cmd,
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                    env=os.environ | {"PYTHONUNBUFFERED": "1"},
+                    start_new_session=True,
                 )
                 log.close()
                 running.append(job)
@@ -117,8 +121,15 @@ def sweep(
                     job.returncode = job.process.returncode
                     running.remove(job)
                     finished.append(job)
-                    state = "done" if job.returncode == 0 else f"FAILED (exit {job.returncode}; see {job.run_dir / 'train.log'})"
-                    print(f"[sweep] {len(finished)}/{total} {job.algo} seed {job.seed}: {state} after {time.monotonic() - start:.0f} s", flush=True)
+                    state = (
+                        "done"
+                        if job.returncode == 0
+                        else f"FAILED (exit {job.returncode}; see {job.run_dir / 'train.log'})"
+                    )
+                    print(
+                        f"[sweep] {len(finished)}/{total} {job.algo} seed {job.seed}: {state} after {time.monotonic() - start:.0f} s",
+                        flush=True,
+                    )
             time.sleep(poll_s)
     except KeyboardInterrupt:
         # the trainers checkpoint on SIGTERM as on Ctrl-C (SIGINT may be ignored
@@ -131,10 +142,20 @@ def sweep(
                 job.process.wait(timeout=STOP_TIMEOUT_S)
             except subprocess.TimeoutExpired:
                 job.process.kill()
-                print(f"[sweep] {job.algo} seed {job.seed} did not stop within {STOP_TIMEOUT_S} s: killed", file=sys.stderr)
+                print(
+                    f"[sweep] {job.algo} seed {job.seed} did not stop within {STOP_TIMEOUT_S} s: killed",
+                    file=sys.stderr,
+                )
             saved += checkpointed_iterations(job.run_dir) > job.start_iterations  # progress made it to disk
-        print(f"\n[sweep] interrupted: {saved}/{len(running)} running run(s) checkpointed new progress; run the same command to resume", file=sys.stderr)
+        print(
+            f"\n[sweep] interrupted: {saved}/{len(running)} running run(s) checkpointed new progress; run the same command to resume",
+            file=sys.stderr,
+        )
         return 130
     failed = [j for j in finished if j.returncode != 0]
-    print(f"[sweep] {len(finished) - len(failed)}/{total} run(s) finished" + (f", {len(failed)} failed" if failed else ""), flush=True)
+    print(
+        f"[sweep] {len(finished) - len(failed)}/{total} run(s) finished"
+        + (f", {len(failed)} failed" if failed else ""),
+        flush=True,
+    )
     return 1 if failed else 0

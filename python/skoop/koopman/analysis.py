@@ -20,7 +20,9 @@ from skoop.koopman.normalizer import RunningNormalizer
 from skoop.symmetry import Rep
 
 
-def windows(states: np.ndarray, actions: np.ndarray, episode_starts: np.ndarray, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+def windows(
+    states: np.ndarray, actions: np.ndarray, episode_starts: np.ndarray, horizon: int
+) -> tuple[np.ndarray, np.ndarray]:
     """All (H+1)-state windows of one recorded trajectory that stay inside an
     episode: states (T, d), actions (T, m) taken in them, episode_starts (T,)."""
     t = len(states)
@@ -34,7 +36,9 @@ def windows(states: np.ndarray, actions: np.ndarray, episode_starts: np.ndarray,
     return states[idx], actions[idx[:, :-1]]
 
 
-def mirror_windows(states: np.ndarray, actions: np.ndarray, state_rep: Rep, action_rep: Rep, element: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def mirror_windows(
+    states: np.ndarray, actions: np.ndarray, state_rep: Rep, action_rep: Rep, element: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
     """The same windows under a group element: the mirrored trajectories."""
     return state_rep.act(element, states), action_rep.act(element, actions)
 
@@ -48,7 +52,9 @@ class PredictionErrors:
     reconstruction: float  # x vs f^-1(f(x)), over every state of every window
     latent_one_step: float  # f(x_{k+1}) vs A f(x_k) + B u_k
     state_h_step: float  # x_{k+H} vs f^-1(zhat_{k+H})
-    state_window: float  # x_t vs f^-1(zhat_t) over t = k..k+H (the training loss's average; t = k is the reconstruction)
+    state_window: (
+        float  # x_t vs f^-1(zhat_t) over t = k..k+H (the training loss's average; t = k is the reconstruction)
+    )
 
 
 @torch.no_grad()
@@ -124,7 +130,9 @@ class InvariantModeAblation:
     only: float  # ... with only that mode kept
 
 
-def invariant_mode_ablation(model: KoopmanModel, normalizer: RunningNormalizer, states: np.ndarray, actions: np.ndarray) -> InvariantModeAblation:
+def invariant_mode_ablation(
+    model: KoopmanModel, normalizer: RunningNormalizer, states: np.ndarray, actions: np.ndarray
+) -> InvariantModeAblation:
     a, _ = model.matrices()
     mode = _native.invariant_mode(a)
     err = lambda t: prediction_errors(model, normalizer, states, actions, t).state_h_step  # noqa: E731

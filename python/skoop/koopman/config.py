@@ -60,7 +60,13 @@ class KoopmanConfig:
             raise ValueError(f"koopman kind must be 'cdae' or 'ecdae', got {self.kind!r}")
         if self.loss.norm not in ("squared", "l2"):
             raise ValueError(f"loss norm must be 'squared' or 'l2', got {self.loss.norm!r}")
-        for name in ("latent_multiplier", "horizon", "minibatches_per_iteration", "batch_size", "beta_anneal_iterations"):
+        for name in (
+            "latent_multiplier",
+            "horizon",
+            "minibatches_per_iteration",
+            "batch_size",
+            "beta_anneal_iterations",
+        ):
             if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise ValueError(f"koopman {name} must be at least 1, got {getattr(self, name)}")
         if not self.learning_rate > 0:

@@ -132,7 +132,9 @@ def build_ecdae(cfg: KoopmanConfig, state_rep: Rep, action_rep: Rep) -> KoopmanM
     )
 
 
-def build_model(cfg: KoopmanConfig, state_dim: int, action_dim: int, state_rep: Rep | None = None, action_rep: Rep | None = None) -> KoopmanModel:
+def build_model(
+    cfg: KoopmanConfig, state_dim: int, action_dim: int, state_rep: Rep | None = None, action_rep: Rep | None = None
+) -> KoopmanModel:
     """The model `cfg.kind` names; the ecDAE needs the state and action representations."""
     if cfg.kind == "cdae":
         return build_cdae(cfg, state_dim, action_dim)

@@ -111,7 +111,11 @@ class RunningNormalizer(nn.Module):
         return _summary_state(*self._staged)
 
     def set_extra_state(self, state: dict) -> None:
-        self._staged = (float(state["staged_count"]), np.array(state["staged_mean"], dtype=np.float64), np.array(state["staged_m2"], dtype=np.float64))
+        self._staged = (
+            float(state["staged_count"]),
+            np.array(state["staged_mean"], dtype=np.float64),
+            np.array(state["staged_m2"], dtype=np.float64),
+        )
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # a checkpoint from before staging existed has nothing staged

@@ -45,7 +45,9 @@ class KoopmanTrainer:
         dtype: torch.dtype = torch.float32,
     ):
         if cfg.beta_anneal_iterations is None:
-            raise ValueError("koopman beta_anneal_iterations is unset: a training run sets it to its iterations; give it for a trainer of your own")
+            raise ValueError(
+                "koopman beta_anneal_iterations is unset: a training run sets it to its iterations; give it for a trainer of your own"
+            )
         self.cfg = cfg
         self.device = torch.device(device)
         if self.device.type == "cuda" and self.device.index is None:
@@ -59,7 +61,9 @@ class KoopmanTrainer:
         # the ecDAE needs statistics that respect the symmetry (see RunningNormalizer)
         symmetry = state_rep if cfg.kind == "ecdae" else None
         self.normalizer = RunningNormalizer(state_dim, symmetry).to(self.device)
-        self.replay = _native.SequenceReplay(cfg.replay_capacity, num_envs, state_dim, action_dim, cfg.horizon, cfg.alpha, cfg.eps)
+        self.replay = _native.SequenceReplay(
+            cfg.replay_capacity, num_envs, state_dim, action_dim, cfg.horizon, cfg.alpha, cfg.eps
+        )
         self.rng = np.random.default_rng(cfg.seed)
         self.updates = 0  # minibatch steps taken
 
@@ -110,7 +114,12 @@ class KoopmanTrainer:
             )
         self.commit_statistics()
         self.model.train()
-        sums = {"koopman/loss": 0.0, "koopman/reconstruction": 0.0, "koopman/latent_prediction": 0.0, "koopman/state_prediction": 0.0}
+        sums = {
+            "koopman/loss": 0.0,
+            "koopman/reconstruction": 0.0,
+            "koopman/latent_prediction": 0.0,
+            "koopman/state_prediction": 0.0,
+        }
         beta = self.beta(iteration)
         for _ in range(self.cfg.minibatches_per_iteration):
             batch = self.replay.sample(self.cfg.batch_size, beta, int(self.rng.integers(2**63)))
@@ -167,7 +176,10 @@ class KoopmanTrainer:
         if state["replay"] is not None:
             replay = _native.SequenceReplay.from_state_dict(state["replay"])
             if (replay.num_envs, replay.state_dim, replay.action_dim, replay.horizon) != (
-                self.num_envs, self.state_dim, self.action_dim, self.cfg.horizon
+                self.num_envs,
+                self.state_dim,
+                self.action_dim,
+                self.cfg.horizon,
             ):
                 raise ValueError("the saved Koopman replay does not match this trainer's envs, dimensions or horizon")
             self.replay = replay

@@ -149,7 +149,9 @@ class EquivariantLinear(nn.Module):
     def _init_isotypic_bias(self, bias: bool) -> None:
         trivial = self.out_rep.isotypic.block(0)
         self.register_buffer("q_bias", _tensor(trivial), persistent=False)
-        self.bias_free = nn.Parameter(_uniform((trivial.shape[1],), self.in_features)) if bias and trivial.shape[1] else None
+        self.bias_free = (
+            nn.Parameter(_uniform((trivial.shape[1],), self.in_features)) if bias and trivial.shape[1] else None
+        )
 
     @property
     def num_free_parameters(self) -> int:
@@ -255,7 +257,11 @@ class EquivariantMLP(nn.Sequential):
         bad = [h for h in hidden_dims if h % group.order or h <= 0]
         if bad:
             raise SymmetryError(f"hidden widths {bad} are not positive multiples of the group order {group.order}")
-        reps = [in_rep] + [Rep.regular(group, h // group.order, name=f"regular x{h // group.order}") for h in hidden_dims] + [out_rep]
+        reps = (
+            [in_rep]
+            + [Rep.regular(group, h // group.order, name=f"regular x{h // group.order}") for h in hidden_dims]
+            + [out_rep]
+        )
         layers: list[nn.Module] = []
         for i, (a, b) in enumerate(zip(reps[:-1], reps[1:])):
             layers.append(EquivariantLinear(a, b))
@@ -270,7 +276,15 @@ class EquivariantNetwork(EquivariantMLP):
     ``network_cfg={"class_name": "skoop.nn:EquivariantNetwork", "in_rep": ...,
     "out_rep": ..., "hidden_dims": [...]}``; the dimensions must agree."""
 
-    def __init__(self, input_dim: int, output_dim: int, in_rep: Rep, out_rep: Rep, hidden_dims=(256, 256, 256), activation: str = "elu"):
+    def __init__(
+        self,
+        input_dim: int,
+        output_dim: int,
+        in_rep: Rep,
+        out_rep: Rep,
+        hidden_dims=(256, 256, 256),
+        activation: str = "elu",
+    ):
         if (input_dim, output_dim) != (in_rep.dim, out_rep.dim):
             raise SymmetryError(
                 f"the model feeds {input_dim} inputs and expects {output_dim} outputs, but the representations"
@@ -283,7 +297,9 @@ class InvariantMLP(EquivariantMLP):
     """An MLP whose output is invariant: V(rho_in(g) x) = V(x) exactly, because
     its last layer maps onto the trivial representation."""
 
-    def __init__(self, in_rep: Rep, hidden_dims: list[int] | tuple[int, ...], out_dim: int = 1, activation: str = "elu"):
+    def __init__(
+        self, in_rep: Rep, hidden_dims: list[int] | tuple[int, ...], out_dim: int = 1, activation: str = "elu"
+    ):
         super().__init__(in_rep, Rep.trivial(in_rep.group, out_dim), hidden_dims, activation)
 
 

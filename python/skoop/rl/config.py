@@ -106,13 +106,22 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     """What a field set one at a time (an override, a CLI flag) can get past the
     dataclasses' own checks: raise a ValueError naming the setting."""
     counts = {name: getattr(cfg, name) for name in ("num_envs", "iterations", "save_interval", "torch_threads")}
-    counts |= {f"ppo.{name}": getattr(cfg.ppo, name) for name in ("num_steps_per_env", "num_learning_epochs", "num_mini_batches")}
+    counts |= {
+        f"ppo.{name}": getattr(cfg.ppo, name)
+        for name in ("num_steps_per_env", "num_learning_epochs", "num_mini_batches")
+    }
     counts["env.control.decimation"] = cfg.env.control.decimation
     for name, value in counts.items():
         if value < 1:
             raise ValueError(f"{name} must be at least 1, got {value}")
-    positive = {f"ppo.{name}": getattr(cfg.ppo, name) for name in ("clip_param", "max_grad_norm", "learning_rate", "desired_kl", "init_noise_std")}
-    positive |= {"env.episode_length_s": cfg.env.episode_length_s, "env.control.action_clip": cfg.env.control.action_clip}
+    positive = {
+        f"ppo.{name}": getattr(cfg.ppo, name)
+        for name in ("clip_param", "max_grad_norm", "learning_rate", "desired_kl", "init_noise_std")
+    }
+    positive |= {
+        "env.episode_length_s": cfg.env.episode_length_s,
+        "env.control.action_clip": cfg.env.control.action_clip,
+    }
     for name, value in positive.items():
         if not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a positive number, got {value}")
@@ -123,7 +132,9 @@ def validate(cfg: TrainConfig) -> TrainConfig:
         if not (math.isfinite(value) and value >= 0):
             raise ValueError(f"{name} must be a number >= 0, got {value}")
     if not cfg.model.hidden_dims or min(cfg.model.hidden_dims) < 1:
-        raise ValueError(f"model.hidden_dims must be one or more widths >= 1, e.g. 256,128,64; got {list(cfg.model.hidden_dims)}")
+        raise ValueError(
+            f"model.hidden_dims must be one or more widths >= 1, e.g. 256,128,64; got {list(cfg.model.hidden_dims)}"
+        )
     if cfg.env.sim_threads < 0:
         raise ValueError(f"env.sim_threads must be at least 0 (0: all cores), got {cfg.env.sim_threads}")
     if not re.fullmatch(r"cpu|cuda(:\d+)?", cfg.device):
@@ -142,7 +153,9 @@ def default_config(task: str = "stand-dance", algo: str = "skoop") -> TrainConfi
     family = "ppo" if algo == "ppo" else "ppo-eqic" if algo == "ppo-eqic" else "skoop"
     lr, hidden = REFERENCE_PPO[(task, family)]
     v = VARIANTS[algo]
-    cfg = TrainConfig(task=task, algo=algo, env=env, ppo=PPOConfig(learning_rate=lr), model=ModelConfig(hidden_dims=hidden))
+    cfg = TrainConfig(
+        task=task, algo=algo, env=env, ppo=PPOConfig(learning_rate=lr), model=ModelConfig(hidden_dims=hidden)
+    )
     if v.koopman is not None:
         cfg.koopman = KoopmanConfig(kind=v.koopman)
     # The small CPU default starts the penalties at 0.1 x their weight (the spec:
@@ -243,7 +256,9 @@ def apply_overrides(cfg: TrainConfig, overrides: list[str]) -> TrainConfig:
             raise KeyError(f"unknown setting {key!r}; {type(target).__name__} has {sorted(fields)}")
         hints = typing.get_type_hints(type(target))
         if dataclasses.is_dataclass(hints[name]):
-            raise ValueError(f"{key} is a section; set one of its fields, e.g. {key}.{dataclasses.fields(hints[name])[0].name}=...")
+            raise ValueError(
+                f"{key} is a section; set one of its fields, e.g. {key}.{dataclasses.fields(hints[name])[0].name}=..."
+            )
         if target is cfg.env and name in ("num_envs", "seed"):
             raise KeyError(f"set {name}, the run's, not {key}: the env takes it from there")
         setattr(target, name, _convert(text.strip(), hints[name], key))

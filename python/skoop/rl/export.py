@@ -43,7 +43,11 @@ def load_actor(run_dir: Path, checkpoint: Path | None = None) -> tuple[MLPModel,
         actor.load_state_dict(state["alg"]["actor_state_dict"])
     refuse_non_finite(actor, path)
     actor.eval()
-    return actor, task, {"cfg": cfg, "checkpoint": path.name, "iteration": state["iter"], "state": state, "rsl_rl_config": rc}
+    return (
+        actor,
+        task,
+        {"cfg": cfg, "checkpoint": path.name, "iteration": state["iter"], "state": state, "rsl_rl_config": rc},
+    )
 
 
 def export(run_dir: Path, out_dir: Path | None = None) -> tuple[Path, Path]:
@@ -62,8 +66,13 @@ def export(run_dir: Path, out_dir: Path | None = None) -> tuple[Path, Path]:
     try:
         with contextlib.redirect_stdout(io.StringIO()):
             torch.onnx.export(
-                module, inputs, str(onnx_path), input_names=module.input_names, output_names=module.output_names,
-                dynamic_shapes=tuple({0: torch.export.Dim("batch")} for _ in inputs), opset_version=18,
+                module,
+                inputs,
+                str(onnx_path),
+                input_names=module.input_names,
+                output_names=module.output_names,
+                dynamic_shapes=tuple({0: torch.export.Dim("batch")} for _ in inputs),
+                opset_version=18,
                 external_data=False,  # one self-contained file to deploy, weights inside
             )
     finally:
@@ -71,7 +80,13 @@ def export(run_dir: Path, out_dir: Path | None = None) -> tuple[Path, Path]:
     cfg = info["cfg"]
     robot = task.robot
     layout = [
-        {"name": f.name, "kind": type(f.kind).__name__, "dim": f.kind.dim, "scale": list(np.broadcast_to(f.scale, (f.kind.dim,)).tolist()), "offset": off}
+        {
+            "name": f.name,
+            "kind": type(f.kind).__name__,
+            "dim": f.kind.dim,
+            "scale": list(np.broadcast_to(f.scale, (f.kind.dim,)).tolist()),
+            "offset": off,
+        }
         for f, off in zip(task.policy_layout.fields, task.policy_layout.offsets)
     ]
     spec = {
@@ -80,7 +95,13 @@ def export(run_dir: Path, out_dir: Path | None = None) -> tuple[Path, Path]:
         "robot": robot.name,
         "checkpoint": info["checkpoint"],
         "iteration": info["iteration"],
-        "input": {"name": module.input_names[0], "dim": task.policy_layout.dim, "history_frames": cfg.env.history, "newest_frame": "last", "fields": layout},
+        "input": {
+            "name": module.input_names[0],
+            "dim": task.policy_layout.dim,
+            "history_frames": cfg.env.history,
+            "newest_frame": "last",
+            "fields": layout,
+        },
         "output": {
             "name": module.output_names[0],
             "joint_names": list(robot.joint_names),

@@ -96,7 +96,13 @@ class SkoopPPO(PPO):
         if kspec is not None:
             kcfg: KoopmanConfig = kspec["config"]
             trainer = KoopmanTrainer(
-                kcfg, env.num_envs, obs[STATE].shape[1], env.num_actions, kspec.get("state_rep"), kspec.get("action_rep"), device=device
+                kcfg,
+                env.num_envs,
+                obs[STATE].shape[1],
+                env.num_actions,
+                kspec.get("state_rep"),
+                kspec.get("action_rep"),
+                device=device,
             )
             # the models and the rollout storage size themselves from these placeholders
             obs = obs.clone()
@@ -163,18 +169,26 @@ class SkoopPPO(PPO):
             # sampling (torch.distributions' checks) before the end-of-update check
             bad = self._non_finite_parameters()
             if bad:
-                raise FloatingPointError(f"training diverged at iteration {self.iteration}: non-finite {', '.join(bad[:5])} ({e})") from e
+                raise FloatingPointError(
+                    f"training diverged at iteration {self.iteration}: non-finite {', '.join(bad[:5])} ({e})"
+                ) from e
             raise
-        loss_dict.update({k.replace("koopman/", "koopman_"): v for k, v in koopman_losses.items() if k != "koopman/beta"})
+        loss_dict.update(
+            {k.replace("koopman/", "koopman_"): v for k, v in koopman_losses.items() if k != "koopman/beta"}
+        )
         if self.koopman is not None:
             a, _ = self.koopman.model.matrices()
             stats_dict["Koopman/spectral_radius"] = _native.spectral_radius(a)
             stats_dict["Koopman/replay_windows"] = float(len(self.koopman.replay))
             if koopman_losses:
                 stats_dict["Koopman/beta"] = koopman_losses["koopman/beta"]
-        bad = [k for k, v in {**loss_dict, **stats_dict}.items() if not math.isfinite(v)] + self._non_finite_parameters()
+        bad = [
+            k for k, v in {**loss_dict, **stats_dict}.items() if not math.isfinite(v)
+        ] + self._non_finite_parameters()
         if bad:
-            raise FloatingPointError(f"training diverged at iteration {self.iteration}: non-finite {', '.join(bad[:5])}")
+            raise FloatingPointError(
+                f"training diverged at iteration {self.iteration}: non-finite {', '.join(bad[:5])}"
+            )
         self.iteration += 1
         self.mid_update = False
         return loss_dict, stats_dict

@@ -32,7 +32,11 @@ def rsl_rl_config(cfg: TrainConfig, task: LeggedTask) -> dict:
     """The rsl-rl-lib train_cfg of a variant: class_name hooks, obs_groups, PPO settings."""
     v, p, m = cfg.variant, cfg.ppo, cfg.model
     reps = task.representations(C2) if v.symmetric else None
-    actor: dict[str, Any] = {"class_name": "rsl_rl.models:MLPModel", "hidden_dims": list(m.hidden_dims), "activation": m.activation}
+    actor: dict[str, Any] = {
+        "class_name": "rsl_rl.models:MLPModel",
+        "hidden_dims": list(m.hidden_dims),
+        "activation": m.activation,
+    }
     critic: dict[str, Any] = {
         "class_name": "skoop.rl.ppo:KoopmanCritic" if v.koopman else "rsl_rl.models:MLPModel",
         "hidden_dims": list(m.hidden_dims),
@@ -40,10 +44,26 @@ def rsl_rl_config(cfg: TrainConfig, task: LeggedTask) -> dict:
     }
     critic_groups = ["policy", "privileged"] + (["koopman_latent"] if v.koopman else [])
     if v.symmetric:
-        actor["network_cfg"] = {"class_name": EquivariantNetwork, "in_rep": reps["policy"], "out_rep": reps["actions"], "hidden_dims": list(m.hidden_dims), "activation": m.activation}
-        actor["distribution_cfg"] = {"class_name": "skoop.nn.distributions:TiedGaussianDistribution", "orbits": std_orbits(reps["actions"]), "init_std": p.init_noise_std}
+        actor["network_cfg"] = {
+            "class_name": EquivariantNetwork,
+            "in_rep": reps["policy"],
+            "out_rep": reps["actions"],
+            "hidden_dims": list(m.hidden_dims),
+            "activation": m.activation,
+        }
+        actor["distribution_cfg"] = {
+            "class_name": "skoop.nn.distributions:TiedGaussianDistribution",
+            "orbits": std_orbits(reps["actions"]),
+            "init_std": p.init_noise_std,
+        }
         base = Rep.direct_sum([reps["policy"], reps["privileged"]], "critic input")
-        critic["network_cfg"] = {"class_name": EquivariantNetwork, "in_rep": base, "out_rep": Rep.trivial(C2), "hidden_dims": list(m.hidden_dims), "activation": m.activation}
+        critic["network_cfg"] = {
+            "class_name": EquivariantNetwork,
+            "in_rep": base,
+            "out_rep": Rep.trivial(C2),
+            "hidden_dims": list(m.hidden_dims),
+            "activation": m.activation,
+        }
     else:
         actor["distribution_cfg"] = {"class_name": "rsl_rl.modules:GaussianDistribution", "init_std": p.init_noise_std}
     algorithm: dict[str, Any] = {
@@ -64,7 +84,9 @@ def rsl_rl_config(cfg: TrainConfig, task: LeggedTask) -> dict:
     if v.koopman:
         algorithm["koopman"] = {
             # beta anneals over the whole run unless the config fixes its length
-            "config": dataclasses.replace(cfg.koopman, beta_anneal_iterations=cfg.koopman.beta_anneal_iterations or cfg.iterations),
+            "config": dataclasses.replace(
+                cfg.koopman, beta_anneal_iterations=cfg.koopman.beta_anneal_iterations or cfg.iterations
+            ),
             "predict": v.predict,
             "state_rep": task.frame_layout.rep(C2) if v.koopman == "ecdae" else None,
             "action_rep": task.robot.symmetry.rep(C2) if v.koopman == "ecdae" else None,
@@ -142,16 +164,20 @@ def checkpoint_fits(path: Path):
         yield
     except (RuntimeError, KeyError) as e:
         detail = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise ValueError(f"checkpoint {path} does not fit the networks its run's config.yaml describes "
-                         f"(were algo or model settings edited after training?): {detail}") from None
+        raise ValueError(
+            f"checkpoint {path} does not fit the networks its run's config.yaml describes "
+            f"(were algo or model settings edited after training?): {detail}"
+        ) from None
 
 
 def refuse_non_finite(module: torch.nn.Module, path: Path) -> None:
     """A checkpoint whose weights hold NaN or inf gives no policy to run or export."""
     bad = [name for name, p in module.state_dict().items() if p.is_floating_point() and not torch.isfinite(p).all()]
     if bad:
-        raise ValueError(f"checkpoint {path} holds non-finite weights ({', '.join(bad[:3])}{', ...' if len(bad) > 3 else ''}): "
-                         "it cannot be run, resumed or exported")
+        raise ValueError(
+            f"checkpoint {path} holds non-finite weights ({', '.join(bad[:3])}{', ...' if len(bad) > 3 else ''}): "
+            "it cannot be run, resumed or exported"
+        )
 
 
 def _clock(seconds: float) -> str:
@@ -190,7 +216,10 @@ class SkoopRunner(OnPolicyRunner):
             return 0
         steps = self.cfg["num_steps_per_env"]
         needed = -(-(k.replay.slots_per_env - k.replay.steps_added) // steps)
-        print(f"[skoop] Koopman warm-up: filling the replay ({k.cfg.replay_capacity} env-steps) with {needed} rollout(s) of the initial policy", flush=True)
+        print(
+            f"[skoop] Koopman warm-up: filling the replay ({k.cfg.replay_capacity} env-steps) with {needed} rollout(s) of the initial policy",
+            flush=True,
+        )
         obs = self.env.get_observations().to(self.device)
         done, start, reported = 0, time.monotonic(), time.monotonic()
         with torch.inference_mode():
@@ -198,7 +227,9 @@ class SkoopRunner(OnPolicyRunner):
                 for _ in range(steps):
                     actions = self.alg.act(obs)
                     obs, rewards, dones, extras = self.env.step(actions.to(self.env.device))
-                    self.alg.process_env_step(obs.to(self.device), rewards.to(self.device), dones.to(self.device), extras)
+                    self.alg.process_env_step(
+                        obs.to(self.device), rewards.to(self.device), dones.to(self.device), extras
+                    )
                 self.alg.storage.clear()
                 k.commit_statistics()  # as an update would: the next rollout normalises with this one's states in
                 done += 1
@@ -210,7 +241,10 @@ class SkoopRunner(OnPolicyRunner):
                 f"Koopman warm-up: the full replay holds {len(k.replay)} windows of {k.cfg.horizon + 1} steps within an episode, "
                 f"fewer than a minibatch of {k.cfg.batch_size}: raise koopman.replay_capacity or lower koopman.batch_size"
             )
-        print(f"[skoop] Koopman warm-up: {done} rollout(s) in {time.monotonic() - start:.1f} s, {len(k.replay)} windows in the replay", flush=True)
+        print(
+            f"[skoop] Koopman warm-up: {done} rollout(s) in {time.monotonic() - start:.1f} s, {len(k.replay)} windows in the replay",
+            flush=True,
+        )
         return done
 
     # --- progress
@@ -248,7 +282,11 @@ class SkoopRunner(OnPolicyRunner):
             "alg": self.alg.save() if alg_state is None else alg_state,
             "iter": self.current_learning_iteration if iteration is None else iteration,
             "task": self.task.training_state(),
-            "rng": {"torch": torch.get_rng_state(), "torch_cuda": self._cuda_rng_state(), "numpy_task": self.task.rng.bit_generator.state},
+            "rng": {
+                "torch": torch.get_rng_state(),
+                "torch_cuda": self._cuda_rng_state(),
+                "numpy_task": self.task.rng.bit_generator.state,
+            },
         }
 
     def _uses_cuda(self) -> bool:
@@ -271,7 +309,9 @@ class SkoopRunner(OnPolicyRunner):
         atomic_save(state, path)
         atomic_save({"file": path.name, "iter": state["iter"]}, path.parent / "latest.pt")
 
-    def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None) -> dict:
+    def load(
+        self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None
+    ) -> dict:
         # onto the CPU: load_state_dict copies into the device's parameters and
         # moves optimiser state beside them, but leaves Adam's step counters on
         # the CPU (on the GPU they would cost a device wait per parameter per step)

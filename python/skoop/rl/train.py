@@ -43,8 +43,12 @@ def _versions() -> dict:
     root = source_checkout()
     if root is not None:
         try:
-            commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5)
-            dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain"], capture_output=True, text=True, timeout=5)
+            commit = subprocess.run(
+                ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+            )
+            dirty = subprocess.run(
+                ["git", "-C", str(root), "status", "--porcelain"], capture_output=True, text=True, timeout=5
+            )
             if commit.returncode == 0:
                 out["git_commit"], out["git_dirty"] = commit.stdout.strip(), bool(dirty.stdout.strip())
         except (OSError, subprocess.SubprocessError):
@@ -60,7 +64,9 @@ def source_checkout() -> Path | None:
     if not (root / "python" / "skoop" / "__init__.py").is_file():
         return None
     try:
-        top = subprocess.run(["git", "-C", str(root), "rev-parse", "--show-toplevel"], capture_output=True, text=True, timeout=5)
+        top = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--show-toplevel"], capture_output=True, text=True, timeout=5
+        )
     except (OSError, subprocess.SubprocessError):
         return None
     return root if top.returncode == 0 and Path(top.stdout.strip()).resolve() == root else None
@@ -75,10 +81,14 @@ def build(cfg: TrainConfig, run_dir: Path) -> SkoopRunner:
     torch.manual_seed(cfg.seed)
     if cfg.device.startswith("cuda"):
         if not torch.cuda.is_available():
-            raise ValueError(f"--device {cfg.device} was asked for, but torch sees no CUDA device (a CUDA run resumes on the CPU with --device cpu)")
+            raise ValueError(
+                f"--device {cfg.device} was asked for, but torch sees no CUDA device (a CUDA run resumes on the CPU with --device cpu)"
+            )
         index = torch.device(cfg.device).index
         if index is not None and index >= torch.cuda.device_count():
-            raise ValueError(f"--device {cfg.device}: torch sees {torch.cuda.device_count()} CUDA device(s), numbered from 0")
+            raise ValueError(
+                f"--device {cfg.device}: torch sees {torch.cuda.device_count()} CUDA device(s), numbered from 0"
+            )
     validate(cfg)
     cfg.sync_env()
     task = make_task(cfg.task, cfg.env, cfg.robot)
@@ -90,7 +100,10 @@ def build(cfg: TrainConfig, run_dir: Path) -> SkoopRunner:
     runner.logger.git_status_repos = [str(checkout)] if checkout is not None else []
     n_actor = sum(p.numel() for p in runner.alg.actor.parameters())
     n_critic = sum(p.numel() for p in runner.alg.critic.parameters())
-    print(f"[skoop] actor {type(runner.alg.actor.mlp).__name__} ({n_actor} parameters), critic {type(runner.alg.critic.mlp).__name__} ({n_critic})", flush=True)
+    print(
+        f"[skoop] actor {type(runner.alg.actor.mlp).__name__} ({n_actor} parameters), critic {type(runner.alg.critic.mlp).__name__} ({n_critic})",
+        flush=True,
+    )
     return runner
 
 
@@ -129,7 +142,9 @@ def check_memory(cfg: TrainConfig, task) -> None:
     for name, need in needs.items():
         if need > free:
             value = cfg.ppo.num_steps_per_env if name.startswith("ppo.") else getattr(cfg.koopman, name.split(".")[1])
-            raise ValueError(f"{name}={value} needs about {need / 2**30:.1f} GiB, more than the {free / 2**30:.1f} GiB available")
+            raise ValueError(
+                f"{name}={value} needs about {need / 2**30:.1f} GiB, more than the {free / 2**30:.1f} GiB available"
+            )
 
 
 def load_config(run_dir: Path) -> TrainConfig:
@@ -201,10 +216,15 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
         print(f"[skoop] {run_dir} has no checkpoint yet: starting the run again from its config.yaml", flush=True)
         resume = None
     elif resume is None and (run_dir / "latest.pt").exists():
-        raise ValueError(f"{run_dir} already holds a run with checkpoints: continue it with --resume {run_dir}, or choose another --run-dir")
+        raise ValueError(
+            f"{run_dir} already holds a run with checkpoints: continue it with --resume {run_dir}, or choose another --run-dir"
+        )
     validate(cfg)
     if run_dir.is_dir() and (stale := remove_stale_temporaries(run_dir)):
-        print(f"[skoop] removed {len(stale)} unfinished write(s) of a process that died while saving: {', '.join(stale)}", flush=True)
+        print(
+            f"[skoop] removed {len(stale)} unfinished write(s) of a process that died while saving: {', '.join(stale)}",
+            flush=True,
+        )
     previous = load_config(run_dir) if resume is not None else None
     cfg.run_dir = str(run_dir)
     cfg.sync_env()
@@ -217,10 +237,16 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
         ckpt = latest_checkpoint(run_dir)
         runner.load(str(ckpt))
         runner.apply_learning_rates(cfg, restart_adaptive=previous.ppo.learning_rate != cfg.ppo.learning_rate)
-        print(f"[skoop] resumed {run_dir} from {ckpt.name} (iteration {runner.current_learning_iteration + 1} done)", flush=True)
+        print(
+            f"[skoop] resumed {run_dir} from {ckpt.name} (iteration {runner.current_learning_iteration + 1} done)",
+            flush=True,
+        )
     done = 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1
     remaining = cfg.iterations - done
-    print(f"[skoop] {cfg.algo} on {cfg.task}: {cfg.num_envs} envs, iterations {done}..{cfg.iterations}, device {cfg.device}, run {run_dir}", flush=True)
+    print(
+        f"[skoop] {cfg.algo} on {cfg.task}: {cfg.num_envs} envs, iterations {done}..{cfg.iterations}, device {cfg.device}, run {run_dir}",
+        flush=True,
+    )
     if remaining <= 0:
         print("[skoop] nothing to do: the run has reached its iterations", flush=True)
         return 0
@@ -232,7 +258,10 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
         it = runner.current_learning_iteration
         if it is not None:
             runner.save_interrupted(run_dir / f"model_{it}.pt")
-            print(f"\n[skoop] interrupted: checkpoint of iteration {it + 1} in {run_dir}; resume with skoop train --resume {run_dir}", file=sys.stderr)
+            print(
+                f"\n[skoop] interrupted: checkpoint of iteration {it + 1} in {run_dir}; resume with skoop train --resume {run_dir}",
+                file=sys.stderr,
+            )
         else:
             print("\n[skoop] interrupted before the first iteration finished: nothing saved", file=sys.stderr)
         return EXIT_INTERRUPTED

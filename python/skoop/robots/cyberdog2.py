@@ -112,7 +112,11 @@ M_BASE = M_TRUNK + 4 * M_ROTOR
 I_BASE = box_inertia(M_TRUNK, *TRUNK_INERTIA_BOX)
 for _sx in (1, -1):
     for _sy in (1, -1):
-        I_BASE = _add(I_BASE, cylinder_inertia(M_ROTOR, ROTOR_R, ROTOR_H, 0), point_inertia(M_ROTOR, (_sx * HIP_X, _sy * HIP_Y, 0)))
+        I_BASE = _add(
+            I_BASE,
+            cylinder_inertia(M_ROTOR, ROTOR_R, ROTOR_H, 0),
+            point_inertia(M_ROTOR, (_sx * HIP_X, _sy * HIP_Y, 0)),
+        )
 # hip link plus the thigh-motor rotor: one cylinder coaxial with the thigh joint
 M_HIP_LINK = M_HIP + M_ROTOR
 I_HIP_LINK = cylinder_inertia(M_HIP_LINK, HIP_R, HIP_L, 1)
@@ -165,7 +169,9 @@ def mjcf() -> str:
     joints = [f"{leg}_{k}" for leg in LEGS for k in ("hip", "thigh", "calf")]
     actuators = "\n".join(f'    <position name="{j}" joint="{j}"/>' for j in joints)
     bodies = ["base"] + [f"{leg}_{link}" for leg in LEGS for link in ("hip", "thigh", "calf", "foot")]
-    contacts = [f'    <contact name="contact_{b}" body1="{b}" data="found force" reduce="netforce" num="1"/>' for b in bodies]
+    contacts = [
+        f'    <contact name="contact_{b}" body1="{b}" data="found force" reduce="netforce" num="1"/>' for b in bodies
+    ]
     feet = [
         f'    <{kind} name="{leg}_foot_{kind[5:]}" objtype="site" objname="{leg}_foot"/>'
         for leg in LEGS

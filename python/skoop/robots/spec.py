@@ -41,7 +41,9 @@ class RobotSpec:
     action_scale: float = 0.25
     foot_radius: float = 0.019
     #: joint kinds each reflection negates (see JointSymmetry.from_names)
-    negated: Mapping[str, tuple[str, ...]] = field(default_factory=lambda: {"sagittal": ("hip",), "transversal": ("thigh", "calf")})
+    negated: Mapping[str, tuple[str, ...]] = field(
+        default_factory=lambda: {"sagittal": ("hip",), "transversal": ("thigh", "calf")}
+    )
 
     @property
     def joint_names(self) -> tuple[str, ...]:

@@ -126,9 +126,7 @@ class Named(Kind):
         for n in self.names:
             m = mirror_name(n, generator)
             if m not in self.names:
-                raise SymmetryError(
-                    f"{n!r} mirrors to {m!r} under {generator!r}, which is not among {self.names}"
-                )
+                raise SymmetryError(f"{n!r} mirrors to {m!r} under {generator!r}, which is not among {self.names}")
             perm.append(self.names.index(m))
         return tuple(perm), (1.0,) * len(perm)
 
@@ -262,7 +260,9 @@ class ObservationLayout:
         return self.fields[int(np.searchsorted(self.offsets, index, side="right")) - 1]
 
     def scales(self) -> np.ndarray:
-        return np.concatenate([np.broadcast_to(np.asarray(f.scale, dtype=np.float64), (f.kind.dim,)) for f in self.fields])
+        return np.concatenate(
+            [np.broadcast_to(np.asarray(f.scale, dtype=np.float64), (f.kind.dim,)) for f in self.fields]
+        )
 
     def __add__(self, other: ObservationLayout) -> ObservationLayout:
         return ObservationLayout(self.fields + other.fields, f"{self.name}+{other.name}")

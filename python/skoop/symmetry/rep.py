@@ -76,7 +76,9 @@ class Rep:
     # --- constructors
 
     @classmethod
-    def signed_perm(cls, group: ReflectionGroup, actions: Mapping[str, tuple[Sequence[int], Sequence[float]]], name: str = "") -> Rep:
+    def signed_perm(
+        cls, group: ReflectionGroup, actions: Mapping[str, tuple[Sequence[int], Sequence[float]]], name: str = ""
+    ) -> Rep:
         """From (perm, signs) per generator, meaning (rho x)_i = signs[i] * x[perm[i]]."""
         mats = {}
         for g, (perm, signs) in actions.items():
@@ -202,7 +204,9 @@ class Rep:
         """dims[s] coordinates of each irrep s in turn (trivial first): every
         generator acts as a diagonal of +-1."""
         if len(dims) != group.order or any(d < 0 for d in dims) or sum(dims) == 0:
-            raise SymmetryError(f"{name!r}: need {group.order} non-negative irrep dimensions, not all 0; got {list(dims)}")
+            raise SymmetryError(
+                f"{name!r}: need {group.order} non-negative irrep dimensions, not all 0; got {list(dims)}"
+            )
         mats = {}
         for i, gen in enumerate(group.generators):
             diag = np.concatenate([np.full(d, float(group.character(s, 1 << i))) for s, d in zip(group.irreps, dims)])

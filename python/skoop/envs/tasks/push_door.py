@@ -89,7 +89,14 @@ class PushDoor(LeggedTask):
         add_floor(spec)
         frame = spec.worldbody.add_body(name="door_frame", mocap=True, pos=[0.5, 0.45, ROOT_HEIGHT])
         for i, y in enumerate((0.0, 0.97)):
-            frame.add_geom(name=f"door_post_{i}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[p / 2 for p in POST], pos=[y, 0.0, 0.0], contype=1, conaffinity=2)
+            frame.add_geom(
+                name=f"door_post_{i}",
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[p / 2 for p in POST],
+                pos=[y, 0.0, 0.0],
+                contype=1,
+                conaffinity=2,
+            )
         mass = 225.0 * PANEL[0] * PANEL[1] * PANEL[2]  # nominal; randomised per env at creation
         # explicit inertia: the robot's MJCF compiles with inertiafromgeom="false"
         panel = frame.add_body(
@@ -101,7 +108,15 @@ class PushDoor(LeggedTask):
             explicitinertial=True,
         )
         panel.add_joint(name="door_hinge", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1], range=[0, np.pi / 2])
-        panel.add_geom(name="door_panel", type=mujoco.mjtGeom.mjGEOM_BOX, size=[p / 2 for p in PANEL], pos=list(PANEL_IN_HINGE), contype=1, conaffinity=2, rgba=[0.6, 0.4, 0.25, 1])
+        panel.add_geom(
+            name="door_panel",
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[p / 2 for p in PANEL],
+            pos=list(PANEL_IN_HINGE),
+            contype=1,
+            conaffinity=2,
+            rgba=[0.6, 0.4, 0.25, 1],
+        )
 
     def _index_model(self) -> None:
         super()._index_model()
@@ -194,7 +209,9 @@ class PushDoor(LeggedTask):
             ObsTerm(Field("base_position", Polar()), lambda t: t.base_pos, noise=0.05),
             ObsTerm(Field("door_corner", Polar()), lambda t: t.door_corner),
             ObsTerm(Field("door_normal", Polar()), lambda t: t.door_normal),
-            ObsTerm(Field("door_side", Named(("right", "left"))), lambda t: np.column_stack([~t.side_left, t.side_left])),
+            ObsTerm(
+                Field("door_side", Named(("right", "left"))), lambda t: np.column_stack([~t.side_left, t.side_left])
+            ),
         )
 
     def privileged_terms(self) -> tuple[ObsTerm, ...]:
@@ -212,9 +229,11 @@ class PushDoor(LeggedTask):
     def reward_terms(self):
         lean, after = self.cfg.upright_lean, self.cfg.move_after_steps
         return {
-            "only_move_forward": lambda: np.exp(-np.sum((self.base_lin_vel_world - [0.5, 0.0, 0.0]) ** 2, axis=1) / 0.05)
-            * (self.base_pos[:, 2] > 0.35)
-            * (self.episode_step > after),
+            "only_move_forward": lambda: (
+                np.exp(-np.sum((self.base_lin_vel_world - [0.5, 0.0, 0.0]) ** 2, axis=1) / 0.05)
+                * (self.base_pos[:, 2] > 0.35)
+                * (self.episode_step > after)
+            ),
             "face_forward": lambda: 1.0 - np.cos(self.heading),
             "not_too_upright": lambda: np.arccos(np.clip(self.body_x[:, 2], -1.0, 1.0)) < 0.05,
             "upright": lambda: R.upright(self, lean),
@@ -228,13 +247,17 @@ class PushDoor(LeggedTask):
         s = np.sin(2 * np.pi * self.gait_index)
         turn = np.array([1.0 if leg == "RL" else -1.0 for leg in self.rear_legs])  # RL on +sin, RR on -sin
         target = 0.05 * np.clip(s[:, None] * turn, 0.0, None) + 0.02
-        return np.sum((target - self.foot_height[:, self.rear_ids]) ** 2, axis=1) * (self.episode_step > self.cfg.allow_contact_steps)
+        return np.sum((target - self.foot_height[:, self.rear_ids]) ** 2, axis=1) * (
+            self.episode_step > self.cfg.allow_contact_steps
+        )
 
     def termination_bodies(self) -> tuple[str, ...]:
         return PENALISED
 
     def termination_terms(self) -> dict[str, np.ndarray]:
-        low_front_foot = (self.foot_pos[:, self.front_ids, 2] < 0.02).any(axis=1) & (self.episode_step > self.cfg.move_after_steps)
+        low_front_foot = (self.foot_pos[:, self.front_ids, 2] < 0.02).any(axis=1) & (
+            self.episode_step > self.cfg.move_after_steps
+        )
         return super().termination_terms() | {"front_foot_down": low_front_foot}
 
     # --- success, at the end of an episode (TASKS.md)

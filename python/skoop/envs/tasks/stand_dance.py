@@ -15,7 +15,19 @@ from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm, PenaltyWeights
 from skoop.symmetry import Field, Joints, Named, Polar, VelocityCommand
 
 #: bodies whose contacts the critic sees and the collision term counts
-PENALISED = ("base", "FR_thigh", "FL_thigh", "FR_calf", "FL_calf", "FR_foot", "FL_foot", "RL_calf", "RR_calf", "RL_thigh", "RR_thigh")
+PENALISED = (
+    "base",
+    "FR_thigh",
+    "FL_thigh",
+    "FR_calf",
+    "FL_calf",
+    "FR_foot",
+    "FL_foot",
+    "RL_calf",
+    "RR_calf",
+    "RL_thigh",
+    "RR_thigh",
+)
 
 
 @dataclass
@@ -55,7 +67,9 @@ class StandDance(LeggedTask):
     def _allocate(self) -> None:
         super()._allocate()
         # before the first reset draws commands; from their own random stream
-        self.commands = HeadingCommands(self.cfg.commands, self.num_envs, self.dt, np.random.default_rng([self.cfg.seed, 1]))
+        self.commands = HeadingCommands(
+            self.cfg.commands, self.num_envs, self.dt, np.random.default_rng([self.cfg.seed, 1])
+        )
 
     # --- observations: declared once; the policy history and its symmetry follow
 
@@ -64,11 +78,16 @@ class StandDance(LeggedTask):
         return (
             ObsTerm(Field("projected_gravity", Polar()), lambda t: t.projected_gravity, noise=0.05),
             ObsTerm(Field("projected_forward", Polar()), lambda t: t.projected_forward, noise=0.05),
-            ObsTerm(Field("commands", VelocityCommand(), (2.0, 2.0, 0.25)), lambda t: t.commands.as_observation(t.heading)),
+            ObsTerm(
+                Field("commands", VelocityCommand(), (2.0, 2.0, 0.25)), lambda t: t.commands.as_observation(t.heading)
+            ),
             ObsTerm(Field("joint_pos", joints), lambda t: t.joint_pos - t.default_q, noise=0.01),
             ObsTerm(Field("joint_vel", joints, self.cfg.joint_vel_scale), lambda t: t.joint_vel),
             ObsTerm(Field("last_action", joints), lambda t: t.actions),
-            ObsTerm(Field("rear_clock", Named(self.rear_legs)), lambda t: np.sin(2 * np.pi * R.foot_phases(t)[:, t.rear_ids])),
+            ObsTerm(
+                Field("rear_clock", Named(self.rear_legs)),
+                lambda t: np.sin(2 * np.pi * R.foot_phases(t)[:, t.rear_ids]),
+            ),
         )
 
     def privileged_terms(self) -> tuple[ObsTerm, ...]:
@@ -122,7 +141,10 @@ class StandDance(LeggedTask):
         self.commands.mirror(src, dst)
 
     def training_state(self) -> dict:
-        return super().training_state() | {"v_x_range": list(self.commands.v_x_range), "v_y_range": list(self.commands.v_y_range)}
+        return super().training_state() | {
+            "v_x_range": list(self.commands.v_x_range),
+            "v_y_range": list(self.commands.v_y_range),
+        }
 
     def load_training_state(self, state: dict) -> None:
         super().load_training_state(state)

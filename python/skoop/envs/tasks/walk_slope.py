@@ -49,7 +49,9 @@ class WalkSlopeConfig(StandDanceConfig):
     commands: CommandConfig = field(
         # no command curriculum: TASKS.md gives walk slope none, and the reference's
         # +-0.2 steps would widen v_x to [-0.05, 0.5], backwards up a ramp
-        default_factory=lambda: CommandConfig(v_x=(0.15, 0.3), heading_offset=(-0.1 * np.pi, 0.1 * np.pi), curriculum=False)
+        default_factory=lambda: CommandConfig(
+            v_x=(0.15, 0.3), heading_offset=(-0.1 * np.pi, 0.1 * np.pi), curriculum=False
+        )
     )
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
     upright_lean: float = 0.4
@@ -94,7 +96,9 @@ class WalkSlope(StandDance):
         pos[flat] = [0.0, 0.0, -10.0]  # flat terrain: the ramp is out of the way
         self.sim.mocap_pos[ids] = pos[:, None, :]
         # a rotation of -theta about y lifts the box's +x end
-        self.sim.mocap_quat[ids] = np.stack([np.cos(-theta / 2), np.zeros_like(theta), np.sin(-theta / 2), np.zeros_like(theta)], axis=1)[:, None, :]
+        self.sim.mocap_quat[ids] = np.stack(
+            [np.cos(-theta / 2), np.zeros_like(theta), np.sin(-theta / 2), np.zeros_like(theta)], axis=1
+        )[:, None, :]
 
     def terrain_height(self, xy: np.ndarray) -> np.ndarray:
         slope = self.slope.reshape((-1,) + (1,) * (xy.ndim - 2))

@@ -89,7 +89,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         ]
         if fixed:
             raise ValueError(
-                f"{', '.join(fixed)} cannot change on --resume: the run's config.yaml fixes them (--iterations, --device and key=value can)"
+                f"{', '.join(fixed)} cannot change on --resume: the run's config.yaml fixes them "
+                "(--iterations, --device and key=value can)"
             )
         run_dir = Path(args.resume)
         cfg = load_config(run_dir)
@@ -213,7 +214,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_sim2sim(args: argparse.Namespace) -> int:
-    from skoop.eval.sim2sim import sim2sim, format_result
+    from skoop.eval.sim2sim import format_result, sim2sim
 
     result = sim2sim(
         Path(args.run_dir),

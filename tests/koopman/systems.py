@@ -56,5 +56,5 @@ class Rollouts:
             self.t[done] = 0
 
     def trajectory(self):
-        x, u, s = zip(*self.record)
+        x, u, s = zip(*self.record, strict=True)
         return np.array(x), np.array(u), np.array(s)

@@ -13,6 +13,7 @@ from skoop.koopman import (
     spectrum,
     windows,
 )
+
 from .test_losses import linear_model
 
 

@@ -47,7 +47,7 @@ def test_losses_match_the_equations(cfg):
     x, u = rng.standard_normal((6, 5, 3)), rng.standard_normal((6, 4, 2))
     got = window_losses(model, torch.as_tensor(x), torch.as_tensor(u), cfg)
     want = reference(model, x, u, cfg.norm == "squared", (cfg.w_sr, cfg.w_lp, cfg.w_sp))
-    for g, w in zip((got.reconstruction, got.latent_prediction, got.state_prediction, got.total), want):
+    for g, w in zip((got.reconstruction, got.latent_prediction, got.state_prediction, got.total), want, strict=True):
         assert g.shape == (6,)
         np.testing.assert_allclose(g.detach().numpy(), w, rtol=1e-10)
 

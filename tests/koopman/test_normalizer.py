@@ -77,7 +77,7 @@ def test_staged_batches_join_the_statistics_at_commit():
     staged = [rng.normal(-3.0, 0.5, (n, 4)) for n in (1, 9, 30)]
     for batch in staged:
         norm.stage(batch)
-    for now, then in zip(norm.statistics(), before):
+    for now, then in zip(norm.statistics(), before, strict=True):
         torch.testing.assert_close(now, then)
     assert norm.staged_count == 40
     # staged data survives a checkpoint
@@ -89,11 +89,11 @@ def test_staged_batches_join_the_statistics_at_commit():
     every = RunningNormalizer(4, REP)
     every.update(np.concatenate([first, *staged]))
     for n in (norm, copy):
-        for got, want in zip(n.statistics(), every.statistics()):
+        for got, want in zip(n.statistics(), every.statistics(), strict=True):
             torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
         assert n.staged_count == 0
     norm.commit()  # nothing staged: no change
-    for got, want in zip(norm.statistics(), every.statistics()):
+    for got, want in zip(norm.statistics(), every.statistics(), strict=True):
         torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
 
 
@@ -111,7 +111,7 @@ def test_staging_takes_tensors_too():
     a, b = RunningNormalizer(4), RunningNormalizer(4)
     a.update(x)
     b.update(torch.as_tensor(x, dtype=torch.float32))
-    for got, want in zip(b.statistics(), a.statistics()):
+    for got, want in zip(b.statistics(), a.statistics(), strict=True):
         torch.testing.assert_close(got, want, rtol=1e-6, atol=1e-7)
 
 

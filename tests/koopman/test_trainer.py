@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from skoop.koopman import KoopmanConfig, KoopmanTrainer, mirror_windows, prediction_errors, spectrum, windows
+
 from .systems import A_TRUE, ACTION_REP, STATE_REP, Rollouts, lift, linear_step, symmetric_step
 
 

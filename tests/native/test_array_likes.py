@@ -324,7 +324,8 @@ X32 = np.zeros((3, 12), np.float32)
         ),
         (
             lambda b: b.add(S, ACT, E.tolist()),
-            r"^episode_starts must be a numpy array of dtype bool \(np\.asarray\(episode_starts, np\.bool_\)\), got list$",
+            r"^episode_starts must be a numpy array of dtype bool "
+            r"\(np\.asarray\(episode_starts, np\.bool_\)\), got list$",
         ),
         (lambda b: b.add(S, ACT, E.astype(np.uint8)), r"^episode_starts must be .*np\.bool_\)\), got dtype uint8$"),
         (

@@ -61,7 +61,7 @@ def test_sumtree_follows_a_list_of_priorities(sandbox, capacity, ops):
     calls = [(np.array([i for i, _ in op], np.int64), np.array([p for _, p in op])) for op in ops]
     steps = run(sandbox, SUMTREE_HISTORY, capacity=capacity, ops=calls)
     model = np.zeros(capacity)
-    for (indices, priorities), (error, leaves, total, top) in zip(calls, steps):
+    for (indices, priorities), (error, leaves, total, top) in zip(calls, steps, strict=True):
         valid = np.all((indices >= 0) & (indices < capacity)) and np.all(np.isfinite(priorities) & (priorities >= 0))
         if valid:
             after = model.copy()
@@ -97,7 +97,7 @@ def test_sumtree_find_and_sample_land_on_positive_leaves(sandbox, p, fractions, 
     queries = np.array(fractions) * p.sum()
     found, (ids, priorities) = run(sandbox, SUMTREE_FIND, p=p, queries=queries, seed=seed)
     cum = np.cumsum(p)
-    for q, i in zip(queries, found):
+    for q, i in zip(queries, found, strict=True):
         assert p[i] > 0, f"find({q}) gave the empty leaf {i}"
         # the leaf whose interval holds q, up to the rounding of sums over a tree vs a prefix
         slack = 1e-12 * p.sum()
@@ -187,7 +187,7 @@ def test_sequence_replay_keeps_its_windows_and_its_word(sandbox, history):
     labels: list[list[int]] = [[] for _ in range(kwargs["num_envs"])]
     episode = [-1] * kwargs["num_envs"]
     windows_before, total_before = 0, 0.0
-    for (kind, args), (_, error, length, total, newcomer) in zip(ops, result):
+    for (kind, args), (_, error, length, total, newcomer) in zip(ops, result, strict=True):
         if error is not None:
             assert error in ALLOWED, f"{kind} raised {error}"
         if kind == "add":

@@ -119,7 +119,9 @@ r = SequenceReplay.from_state_dict(b.state_dict())
 assert len(r) == len(b) and r.steps_added == b.steps_added
 if len(b):
     batch = b.sample(8, 1.0, 0)
-    assert np.all(np.isfinite(batch['weights'])) and np.all(batch['weights'] >= 0) and batch['weights'].max() == 1, batch['weights']
+    assert (
+        np.all(np.isfinite(batch['weights'])) and np.all(batch['weights'] >= 0) and batch['weights'].max() == 1
+    ), batch['weights']
     assert batch['states'].shape == (8, b.horizon + 1, b.state_dim)
 """
 
@@ -160,7 +162,8 @@ ENTRIES: dict[str, Entry] = {
     "SequenceReplay()": (
         "",
         "b = SequenceReplay({capacity}, {num_envs}, {state_dim}, {action_dim}, {horizon}, alpha={alpha}, eps={eps}); "
-        "b.add(np.zeros((b.num_envs, b.state_dim), np.float32), np.zeros((b.num_envs, b.action_dim), np.float32), np.ones(b.num_envs, bool)) if b.num_envs * (b.state_dim + b.action_dim) < 10**6 else None",
+        "b.add(np.zeros((b.num_envs, b.state_dim), np.float32), np.zeros((b.num_envs, b.action_dim), np.float32), "
+        "np.ones(b.num_envs, bool)) if b.num_envs * (b.state_dim + b.action_dim) < 10**6 else None",
         {
             "capacity": "40",
             "num_envs": "2",
@@ -183,19 +186,24 @@ ENTRIES: dict[str, Entry] = {
         REPLAY_OK,
     ),
     "SequenceReplay.sample": (
-        "b = SequenceReplay(40, 2, 3, 2, 2)\nfor k in range(5): b.add(np.full((2, 3), k, np.float32), np.ones((2, 2), np.float32), np.array([k == 0] * 2))",
+        "b = SequenceReplay(40, 2, 3, 2, 2)\n"
+        "for k in range(5): b.add(np.full((2, 3), k, np.float32), np.ones((2, 2), np.float32), np.array([k == 0] * 2))",
         "batch = b.sample({batch_size}, {beta}, {seed})",
         {"batch_size": "4", "beta": "0.4", "seed": "1"},
         REPLAY_OK + "assert np.all(np.isfinite(batch['weights'])) and batch['weights'].max() == 1, batch['weights']",
     ),
     "SequenceReplay.update_priorities": (
-        "b = SequenceReplay(40, 2, 3, 2, 2)\nfor k in range(5): b.add(np.full((2, 3), k, np.float32), np.ones((2, 2), np.float32), np.array([k == 0] * 2))\nids = b.sample(4, 0.4, 0)['ids']",
+        "b = SequenceReplay(40, 2, 3, 2, 2)\n"
+        "for k in range(5): b.add(np.full((2, 3), k, np.float32), np.ones((2, 2), np.float32), np.array([k == 0] * 2))"
+        "\nids = b.sample(4, 0.4, 0)['ids']",
         "result = b.update_priorities({ids}, {losses})",
         {"ids": "ids", "losses": "np.ones(4)"},
         REPLAY_OK,
     ),
     "SequenceReplay.from_state_dict": (
-        "b0 = SequenceReplay(40, 2, 3, 2, 2)\nfor k in range(5): b0.add(np.full((2, 3), k, np.float32), np.ones((2, 2), np.float32), np.array([k == 0] * 2))\nd = b0.state_dict()",
+        "b0 = SequenceReplay(40, 2, 3, 2, 2)\n"
+        "for k in range(5): b0.add(np.full((2, 3), k, np.float32), np.ones((2, 2), np.float32), np.array([k == 0] * 2))"
+        "\nd = b0.state_dict()",
         "d[{key}] = {value}; b = SequenceReplay.from_state_dict(d)",
         {"key": "'steps_added'", "value": "d['steps_added']"},
         REPLAY_OK,
@@ -247,25 +255,29 @@ ENTRIES: dict[str, Entry] = {
         "",
         "a = {a}; result = eigvals(a)",
         {"a": "np.diag([1.0, -2.0])"},
-        "assert np.all(np.isfinite(result))\nassert np.allclose(np.sort_complex(result), np.sort_complex(np.linalg.eigvals(np.asarray(a, float))))",
+        "assert np.all(np.isfinite(result))\n"
+        "assert np.allclose(np.sort_complex(result), np.sort_complex(np.linalg.eigvals(np.asarray(a, float))))",
     ),
     "spectral_radius": (
         "",
         "a = {a}; result = spectral_radius(a)",
         {"a": "np.diag([1.0, -2.0])"},
-        "assert np.isfinite(result) and result >= 0\nassert np.isclose(result, np.abs(np.linalg.eigvals(np.asarray(a, float))).max())",
+        "assert np.isfinite(result) and result >= 0\n"
+        "assert np.isclose(result, np.abs(np.linalg.eigvals(np.asarray(a, float))).max())",
     ),
     "controllability": (
         "",
         "a = {a}; b = {b}; result = controllability(a, b, rtol={rtol})",
         {"a": "np.diag([1.0, 0.5])", "b": "np.ones((2, 1))", "rtol": "None"},
-        "assert 0 <= result['rank'] <= len(result['singular_values'])\nassert np.all(np.isfinite(result['singular_values'])) and np.isfinite(result['tol'])",
+        "assert 0 <= result['rank'] <= len(result['singular_values'])\n"
+        "assert np.all(np.isfinite(result['singular_values'])) and np.isfinite(result['tol'])",
     ),
     "invariant_mode": (
         "",
         "a = {a}; result = invariant_mode(a)",
         {"a": "np.diag([1.0, 0.5])"},
-        "assert np.isfinite(result['eigenvalue']) and np.all(np.isfinite(result['only'])) and np.all(np.isfinite(result['removed']))",
+        "assert np.isfinite(result['eigenvalue']) and np.all(np.isfinite(result['only'])) "
+        "and np.all(np.isfinite(result['removed']))",
     ),
 }
 
@@ -327,7 +339,7 @@ HOSTILE_OTHERS = {
 
 
 def cases():
-    for name, (setup, call, valid, _check) in ENTRIES.items():
+    for name, (_setup, _call, valid, _check) in ENTRIES.items():
         yield pytest.param(name, dict(valid), id=f"{name}-valid")
         for param in valid:
             if param == "key":

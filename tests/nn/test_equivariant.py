@@ -98,7 +98,7 @@ def test_a_self_mirrored_state_gives_a_mirrored_action_and_any_value():
 
 def hom_dimension(rin, rout):
     """dim Hom_G(rin, rout) from characters: sum over irreps of m_in * m_out."""
-    return sum(a * b for a, b in zip(rin.multiplicities, rout.multiplicities))
+    return sum(a * b for a, b in zip(rin.multiplicities, rout.multiplicities, strict=True))
 
 
 @pytest.mark.parametrize("group", [C2, K4], ids=["C2", "K4"])

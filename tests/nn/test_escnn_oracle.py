@@ -68,7 +68,7 @@ class EscnnGroup:
     def rep(self, rep: Rep):
         """rho = Q diag(chi) Q^T, which is how escnn builds a representation from irreps."""
         iso = rep.isotypic
-        irreps = [self.irrep_ids[s] for s, d in zip(self.ours.irreps, iso.dims) for _ in range(d)]
+        irreps = [self.irrep_ids[s] for s, d in zip(self.ours.irreps, iso.dims, strict=True) for _ in range(d)]
         return egroup.Representation(self.g, f"r{id(rep)}", irreps, iso.basis, supported_nonlinearities=[])
 
     def field(self, rep: Rep):

@@ -121,7 +121,7 @@ def assert_same(a, b, path=""):
             assert_same(a[key], b[key], f"{path}.{key}")
     elif isinstance(a, (list, tuple)):
         assert len(a) == len(b), path
-        for i, (x, y) in enumerate(zip(a, b)):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
             assert_same(x, y, f"{path}[{i}]")
     elif torch.is_tensor(a):
         assert torch.equal(a, b), path

@@ -51,7 +51,9 @@ def test_isotypic_basis_diagonalises_every_element(rep):
     np.testing.assert_allclose(q.T @ q, np.eye(rep.dim), atol=1e-10)
     assert iso.dims == rep.multiplicities and sum(iso.dims) == rep.dim
     for e in rep.group.elements:
-        chars = np.concatenate([np.full(d, rep.group.character(s, e)) for s, d in zip(rep.group.irreps, iso.dims)])
+        chars = np.concatenate(
+            [np.full(d, rep.group.character(s, e)) for s, d in zip(rep.group.irreps, iso.dims, strict=True)]
+        )
         np.testing.assert_allclose(q.T @ rep.matrix(e) @ q, np.diag(chars), atol=1e-10)
         np.testing.assert_array_equal(rep.in_isotypic_basis().matrix(e), np.diag(chars))
 

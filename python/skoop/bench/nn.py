@@ -70,7 +70,8 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
             ratio = t_equi / t_plain
             results.append(
                 Result(
-                    case=f"{role} {obs.dim}->{list(hidden)}->{act.dim if role == 'actor' else 1}, batch {sizes.batch}, {kind}, {torch.get_num_threads()} thread(s)",
+                    case=f"{role} {obs.dim}->{list(hidden)}->{act.dim if role == 'actor' else 1}, batch {sizes.batch}, "
+                    f"{kind}, {torch.get_num_threads()} thread(s)",
                     time_s=t_equi,
                     baselines_s={"plain MLP": t_plain},
                     goal=goal,

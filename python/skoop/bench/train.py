@@ -178,7 +178,8 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
             metrics["ratio_to_ppo_eqic"] = _ratio(times, label, "ppo-eqic")
         results.append(
             Result(
-                case=f"{label} vs ppo: seconds per iteration, {sizes.task}, {sizes.num_envs} envs x 24 steps, {sizes.device}{', 32-wide networks' if sizes.tiny_networks else ''}",
+                case=f"{label} vs ppo: seconds per iteration, {sizes.task}, {sizes.num_envs} envs x 24 steps, "
+                f"{sizes.device}{', 32-wide networks' if sizes.tiny_networks else ''}",
                 time_s=per_it[label],
                 baselines_s={"ppo": per_it["ppo"]},
                 goal=f"<= {goal}x ppo (paper: {paper}x)" if label == algo else "report",
@@ -192,7 +193,7 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
     task = bench_task(sizes.task, sizes.num_envs, seed, threads or env.sim_threads)
     actions = np.random.default_rng(seed).uniform(-0.3, 0.3, (50, sizes.num_envs, task.nj))
     raw = sizes.num_envs / raw_physics_seconds(task, actions, threads or env.sim_threads)
-    for label, algo, _ in sizes.variants:
+    for label, _algo, _ in sizes.variants:
         steps = phases[label]["steps_per_iteration"]
         end_to_end = steps / per_it[label]
         results.append(

@@ -211,7 +211,8 @@ class LeggedTask:
             or not 0 <= a.raise_below <= a.lower_above <= 1
         ):
             raise ValueError(
-                f"assist needs kp, kd >= 0, every_steps >= 1, step in [0, 1] and 0 <= raise_below <= lower_above <= 1, got {a}"
+                "assist needs kp, kd >= 0, every_steps >= 1, step in [0, 1] and 0 <= raise_below <= lower_above <= 1, "
+                f"got {a}"
             )
         if (a.kp or a.kd) and type(self).upright_direction is LeggedTask.upright_direction:
             raise ValueError(f"{type(self).__name__} declares no upright direction: assist.kp and assist.kd must be 0")

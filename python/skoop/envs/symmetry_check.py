@@ -58,7 +58,8 @@ class SymmetryReport:
                 f"  {e.group:<12} max error {e.max_error:10.3e}   {'ok' if e.ok(tol) else 'WRONG'}   worst: {e.worst}"
             )
         lines.append(
-            f"  terminations {'agree' if not self.termination_mismatches else f'DISAGREE in {self.termination_mismatches} pair-steps'}"
+            "  terminations "
+            f"{'agree' if not self.termination_mismatches else f'DISAGREE in {self.termination_mismatches} pair-steps'}"
         )
         if self.compared == 0:
             lines.append("  NOTHING COMPARED: every pair reset during the check (try more pairs or steps)")

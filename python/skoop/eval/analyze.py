@@ -132,11 +132,14 @@ def analyze(
 def format_result(r: dict) -> str:
     c, p, m = r["controllability"], r["prediction"], r["invariant_mode"]
     lines = [
-        f"{r['task']} / {r['algo']} (seed {r['seed']}, {r['checkpoint']}): latent n = {r['latent_dim']}, H = {r['horizon']}",
-        f"  |lambda(A)|max {r['spectral_radius']:.4f}   kappa(C) {c['cond']:.3g} (controllable part {c['cond_rank']:.3g})"
+        f"{r['task']} / {r['algo']} (seed {r['seed']}, {r['checkpoint']}): "
+        f"latent n = {r['latent_dim']}, H = {r['horizon']}",
+        f"  |lambda(A)|max {r['spectral_radius']:.4f}   kappa(C) {c['cond']:.3g} "
+        f"(controllable part {c['cond_rank']:.3g})"
         f"   rank(C)/n {c['rank']}/{r['latent_dim']} = {c['rank_fraction']:.3f} (tol {c['tol']:.2g})",
         f"  invariant mode lambda = {m['eigenvalue'][0]:+.4f}{m['eigenvalue'][1]:+.4f}i (|lambda| {m['abs']:.4f})",
-        "  MSE                  reconstruction   1-step latent   H-step state   window state   inv. removed   inv. only   windows",
+        "  MSE                  reconstruction   1-step latent   H-step state   window state   inv. removed"
+        "   inv. only   windows",
     ]
     for side in ("right", "left", "right_mirrored"):
         if side not in p:

@@ -184,7 +184,8 @@ def evaluate(
     for s in sides:
         if progress:
             progress(
-                f"[eval] {run.label}: {s} side{' (OOD start)' if ood else ''}, {per_env * num_envs} episodes in {num_envs} envs"
+                f"[eval] {run.label}: {s} side{' (OOD start)' if ood else ''}, "
+                f"{per_env * num_envs} episodes in {num_envs} envs"
             )
         env_cfg = eval_env_config(run.cfg, num_envs, seed, mirrored=s == "left", ood=ood, overrides=overrides)
         recorder = (
@@ -240,7 +241,8 @@ def _num(x: float, fmt: str) -> str:
 def format_result(result: dict) -> str:
     """A few readable lines for the terminal."""
     lines = [
-        f"{result['task']} / {result['algo']} (seed {result['seed']}, {result['checkpoint']}, {result['episodes_per_side']} episodes per side{', OOD start' if result['ood'] else ''})"
+        f"{result['task']} / {result['algo']} (seed {result['seed']}, {result['checkpoint']}, "
+        f"{result['episodes_per_side']} episodes per side{', OOD start' if result['ood'] else ''})"
     ]
     for s, r in result["sides"].items():
         parts = [f"return {r['mean_return']:.3f}", f"length {r['mean_length_s']:.1f} s"]
@@ -248,7 +250,8 @@ def format_result(result: dict) -> str:
             parts += [
                 f"SR {100 * r['success_rate']:.1f} % (s.e. {100 * r['success_rate_se']:.1f}, {r['episodes']} episodes)",
                 f"TTC {_num(r['time_to_completion_s'], '.2f')} s",
-                f"CoT {_num(r['cost_of_transport_success'], '.3f')} ({r['cost_of_transport_success_episodes']} successes that travelled >= {COT_MIN_TRAVEL} m)",
+                f"CoT {_num(r['cost_of_transport_success'], '.3f')} "
+                f"({r['cost_of_transport_success_episodes']} successes that travelled >= {COT_MIN_TRAVEL} m)",
             ]
         if "tracking_mse_v_xy" in r:
             parts += [f"MSE v_xy {r['tracking_mse_v_xy']:.4f}", f"w_z {r['tracking_mse_w_z']:.4f}"]

@@ -52,7 +52,8 @@ def choose_gl_backend() -> str:
         "no OpenGL backend for offscreen rendering ("
         + "; ".join(tried)
         + "). Install a software one, e.g. on Debian/Ubuntu"
-        " `apt-get install libegl1 libgl1-mesa-dri` (then MUJOCO_GL=egl) or `apt-get install libosmesa6` (MUJOCO_GL=osmesa)"
+        " `apt-get install libegl1 libgl1-mesa-dri` (then MUJOCO_GL=egl)"
+        " or `apt-get install libosmesa6` (MUJOCO_GL=osmesa)"
     )
 
 
@@ -105,7 +106,7 @@ def play(
     video = Path(video or run.run_dir / "eval" / f"play_{side}.mp4")
     sides = ("right", "left") if side == "both" else (side,)
     clips = [_render(run, s, seconds, width, height, seed) for s in sides]
-    frames = [np.concatenate(f, axis=1) for f in zip(*clips)]
+    frames = [np.concatenate(f, axis=1) for f in zip(*clips, strict=False)]
     print(
         f"[play] {run.label}, {' and '.join(sides)}: {len(frames)} frames rendered with MUJOCO_GL={backend}", flush=True
     )

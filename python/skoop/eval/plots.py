@@ -34,7 +34,7 @@ def joint_angles(
     fig, axes = plt.subplots(len(kinds), 1, figsize=(8, 2.6 * len(kinds)), sharex=True, squeeze=False)
     t = np.arange(traces.shape[0]) * dt
     label = {"thigh": "hip pitch (thigh)", "calf": "knee (calf)"}
-    for ax, kind in zip(axes[:, 0], kinds):
+    for ax, kind in zip(axes[:, 0], kinds, strict=True):
         for leg, style in (("RL", "-"), ("RR", "--")):
             ax.plot(
                 t,

@@ -323,7 +323,8 @@ def report(paths: list[Path], out: Path) -> Path:
                 rows = [
                     [c]
                     + [
-                        f"{_cell(have[a], 'sim2sim', 'grid', simulation, c, 'mse_v_xy')} / {_cell(have[a], 'sim2sim', 'grid', simulation, c, 'mse_w_z')}"
+                        f"{_cell(have[a], 'sim2sim', 'grid', simulation, c, 'mse_v_xy')} / "
+                        f"{_cell(have[a], 'sim2sim', 'grid', simulation, c, 'mse_w_z')}"
                         f" ({_cell(have[a], 'sim2sim', 'grid', simulation, c, 'survived', scale=100, digits=2)} %)"
                         for a in s2s
                     ]

@@ -125,7 +125,8 @@ def sim2sim(
 
 def format_result(r: dict) -> str:
     lines = [
-        f"{r['task']} / {r['algo']} (seed {r['seed']}, {r['checkpoint']}): tracking MSE over {r['episode_s']:.0f} s episodes, {r['envs']} envs"
+        f"{r['task']} / {r['algo']} (seed {r['seed']}, {r['checkpoint']}): "
+        f"tracking MSE over {r['episode_s']:.0f} s episodes, {r['envs']} envs"
     ]
     for simulation, grid in r["grid"].items():
         lines.append(f"  {simulation} simulation        MSE v_xy    MSE w_z   survived   mean length")
@@ -133,6 +134,7 @@ def format_result(r: dict) -> str:
             if name == "settings":
                 continue
             lines.append(
-                f"    {name:<20} {g['mse_v_xy']:>9.4f} {g['mse_w_z']:>10.4f} {100 * g['survived']:>9.0f} % {g['mean_length_s']:>10.1f} s"
+                f"    {name:<20} {g['mse_v_xy']:>9.4f} {g['mse_w_z']:>10.4f} {100 * g['survived']:>9.0f} % "
+                f"{g['mean_length_s']:>10.1f} s"
             )
     return "\n".join(lines)

@@ -18,7 +18,6 @@ from pathlib import Path
 from skoop.rl.config import VARIANTS, apply_overrides, default_config
 from skoop.rl.train import checkpointed_iterations, load_config, terminate_as_interrupt
 
-
 STOP_TIMEOUT_S = 120  # for a trainer to write its checkpoint after Ctrl-C
 
 
@@ -39,7 +38,8 @@ def _check_existing(job: Job, task: str) -> None:
     cfg = load_config(job.run_dir)
     if (cfg.task, cfg.algo, cfg.seed) != (task, job.algo, job.seed):
         raise ValueError(
-            f"{job.run_dir} holds a run of {cfg.task}/{cfg.algo}/seed {cfg.seed}, not {task}/{job.algo}/seed {job.seed}: use another --out"
+            f"{job.run_dir} holds a run of {cfg.task}/{cfg.algo}/seed {cfg.seed}, "
+            f"not {task}/{job.algo}/seed {job.seed}: use another --out"
         )
 
 
@@ -127,7 +127,8 @@ def sweep(
                         else f"FAILED (exit {job.returncode}; see {job.run_dir / 'train.log'})"
                     )
                     print(
-                        f"[sweep] {len(finished)}/{total} {job.algo} seed {job.seed}: {state} after {time.monotonic() - start:.0f} s",
+                        f"[sweep] {len(finished)}/{total} {job.algo} seed {job.seed}: "
+                        f"{state} after {time.monotonic() - start:.0f} s",
                         flush=True,
                     )
             time.sleep(poll_s)
@@ -148,7 +149,8 @@ def sweep(
                 )
             saved += checkpointed_iterations(job.run_dir) > job.start_iterations  # progress made it to disk
         print(
-            f"\n[sweep] interrupted: {saved}/{len(running)} running run(s) checkpointed new progress; run the same command to resume",
+            f"\n[sweep] interrupted: {saved}/{len(running)} running run(s) checkpointed new progress; "
+            "run the same command to resume",
             file=sys.stderr,
         )
         return 130

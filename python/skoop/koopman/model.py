@@ -142,6 +142,7 @@ def build_model(
         raise SymmetryError("the ecDAE needs the state and action representations")
     if (state_rep.dim, action_rep.dim) != (state_dim, action_dim):
         raise SymmetryError(
-            f"representations of dimension {state_rep.dim}/{action_rep.dim} for a state/action of {state_dim}/{action_dim}"
+            f"representations of dimension {state_rep.dim}/{action_rep.dim} "
+            f"for a state/action of {state_dim}/{action_dim}"
         )
     return build_ecdae(cfg, state_rep, action_rep)

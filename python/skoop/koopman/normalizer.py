@@ -61,7 +61,10 @@ class RunningNormalizer(nn.Module):
         n, staged_mean, staged_m2 = self._staged
         if n == 0:
             return
-        as_buffer = lambda a: torch.as_tensor(a, dtype=torch.float64, device=self.mean.device)
+
+        def as_buffer(a):
+            return torch.as_tensor(a, dtype=torch.float64, device=self.mean.device)
+
         count, mean, m2 = _merged(self.count, self.mean, self.m2, n, as_buffer(staged_mean), as_buffer(staged_m2))
         self.count.copy_(count)
         self.mean.copy_(mean)
@@ -91,7 +94,7 @@ class RunningNormalizer(nn.Module):
             mats, order = self.group_matrices, self.symmetry.group.order
             images = [m @ mean for m in mats]
             mean = sum(images) / order
-            var = sum(m.abs() @ var + (image - mean) ** 2 for m, image in zip(mats, images)) / order
+            var = sum(m.abs() @ var + (image - mean) ** 2 for m, image in zip(mats, images, strict=True)) / order
         # a coordinate that does not vary in the data (a flag always set, a
         # height always 0) is only centred: dividing by its ~0 std would turn
         # an unseen value of it (the mirrored door) into an input of 10^4

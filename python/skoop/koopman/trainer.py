@@ -46,7 +46,8 @@ class KoopmanTrainer:
     ):
         if cfg.beta_anneal_iterations is None:
             raise ValueError(
-                "koopman beta_anneal_iterations is unset: a training run sets it to its iterations; give it for a trainer of your own"
+                "koopman beta_anneal_iterations is unset: a training run sets it to its iterations; "
+                "give it for a trainer of your own"
             )
         self.cfg = cfg
         self.device = torch.device(device)

@@ -45,7 +45,7 @@ def plain_mlp(inputs: int, outputs: int, hidden: tuple[int, ...] | list[int], ac
     """The ordinary MLP of the same widths (Linear, activation, ..., Linear)."""
     hidden = tuple(hidden)
     layers: list[nn.Module] = []
-    for a, b in zip((inputs,) + hidden, hidden):
+    for a, b in zip((inputs,) + hidden, hidden, strict=False):
         layers += [nn.Linear(a, b), ACTIVATIONS[activation]()]
     return nn.Sequential(*layers, nn.Linear(hidden[-1] if hidden else inputs, outputs))
 
@@ -173,7 +173,7 @@ class EquivariantLinear(nn.Module):
             dtype = self._dtype()
             w = torch.zeros(self.out_features, self.in_features, dtype=dtype, device=self.q_bias.device)
             sl_in, sl_out = self._slices
-            for s, blk in zip(self._block_irreps, self.blocks):
+            for s, blk in zip(self._block_irreps, self.blocks, strict=True):
                 if self._identity_bases:
                     w[sl_out[s], sl_in[s]] = blk
                 else:
@@ -213,7 +213,7 @@ class EquivariantLinear(nn.Module):
             c = self.free.shape[1]
             self.free.copy_(sum(self.out_action.left(g, w[:, g * c : (g + 1) * c]) for g in range(order)) / order)
         else:
-            for s, blk in zip(self._block_irreps, self.blocks):
+            for s, blk in zip(self._block_irreps, self.blocks, strict=True):
                 q_out, q_in = getattr(self, f"q_out_{s}").to(w.dtype), getattr(self, f"q_in_{s}").to(w.dtype)
                 blk.copy_(q_out.T @ w @ q_in)
 
@@ -263,7 +263,7 @@ class EquivariantMLP(nn.Sequential):
             + [out_rep]
         )
         layers: list[nn.Module] = []
-        for i, (a, b) in enumerate(zip(reps[:-1], reps[1:])):
+        for i, (a, b) in enumerate(zip(reps[:-1], reps[1:], strict=True)):
             layers.append(EquivariantLinear(a, b))
             if i < len(reps) - 2:
                 layers.append(ACTIVATIONS[activation]())

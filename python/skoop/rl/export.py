@@ -87,7 +87,7 @@ def export(run_dir: Path, out_dir: Path | None = None) -> tuple[Path, Path]:
             "scale": list(np.broadcast_to(f.scale, (f.kind.dim,)).tolist()),
             "offset": off,
         }
-        for f, off in zip(task.policy_layout.fields, task.policy_layout.offsets)
+        for f, off in zip(task.policy_layout.fields, task.policy_layout.offsets, strict=False)
     ]
     spec = {
         "task": cfg.task,

@@ -217,7 +217,8 @@ class SkoopRunner(OnPolicyRunner):
         steps = self.cfg["num_steps_per_env"]
         needed = -(-(k.replay.slots_per_env - k.replay.steps_added) // steps)
         print(
-            f"[skoop] Koopman warm-up: filling the replay ({k.cfg.replay_capacity} env-steps) with {needed} rollout(s) of the initial policy",
+            f"[skoop] Koopman warm-up: filling the replay ({k.cfg.replay_capacity} env-steps) "
+            f"with {needed} rollout(s) of the initial policy",
             flush=True,
         )
         obs = self.env.get_observations().to(self.device)
@@ -238,11 +239,13 @@ class SkoopRunner(OnPolicyRunner):
                     print(f"[skoop] Koopman warm-up: {done}/{needed} rollouts, {reported - start:.0f} s", flush=True)
         if not k.ready:
             raise RuntimeError(
-                f"Koopman warm-up: the full replay holds {len(k.replay)} windows of {k.cfg.horizon + 1} steps within an episode, "
-                f"fewer than a minibatch of {k.cfg.batch_size}: raise koopman.replay_capacity or lower koopman.batch_size"
+                f"Koopman warm-up: the full replay holds {len(k.replay)} windows of {k.cfg.horizon + 1} steps "
+                f"within an episode, fewer than a minibatch of {k.cfg.batch_size}: "
+                "raise koopman.replay_capacity or lower koopman.batch_size"
             )
         print(
-            f"[skoop] Koopman warm-up: {done} rollout(s) in {time.monotonic() - start:.1f} s, {len(k.replay)} windows in the replay",
+            f"[skoop] Koopman warm-up: {done} rollout(s) in {time.monotonic() - start:.1f} s, "
+            f"{len(k.replay)} windows in the replay",
             flush=True,
         )
         return done
@@ -263,7 +266,8 @@ class SkoopRunner(OnPolicyRunner):
         koop_s = f" | koopman {koop:.4f}" if koop is not None else ""
         steps = self.cfg["num_steps_per_env"] * self.env.num_envs / max(kw["collect_time"] + kw["learn_time"], 1e-9)
         print(
-            f"[it {it + 1:>5}/{self.total_iterations}] return {ret_s} | ep len {length} | value {kw['loss_dict']['value']:.4f}"
+            f"[it {it + 1:>5}/{self.total_iterations}] return {ret_s} | ep len {length} | "
+            f"value {kw['loss_dict']['value']:.4f}"
             f"{koop_s} | {steps:7.0f} steps/s | {per_it:5.2f} s/it | ETA {_clock(eta)}",
             flush=True,
         )

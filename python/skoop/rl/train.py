@@ -82,7 +82,8 @@ def build(cfg: TrainConfig, run_dir: Path) -> SkoopRunner:
     if cfg.device.startswith("cuda"):
         if not torch.cuda.is_available():
             raise ValueError(
-                f"--device {cfg.device} was asked for, but torch sees no CUDA device (a CUDA run resumes on the CPU with --device cpu)"
+                f"--device {cfg.device} was asked for, but torch sees no CUDA device "
+                "(a CUDA run resumes on the CPU with --device cpu)"
             )
         index = torch.device(cfg.device).index
         if index is not None and index >= torch.cuda.device_count():
@@ -101,7 +102,8 @@ def build(cfg: TrainConfig, run_dir: Path) -> SkoopRunner:
     n_actor = sum(p.numel() for p in runner.alg.actor.parameters())
     n_critic = sum(p.numel() for p in runner.alg.critic.parameters())
     print(
-        f"[skoop] actor {type(runner.alg.actor.mlp).__name__} ({n_actor} parameters), critic {type(runner.alg.critic.mlp).__name__} ({n_critic})",
+        f"[skoop] actor {type(runner.alg.actor.mlp).__name__} ({n_actor} parameters), "
+        f"critic {type(runner.alg.critic.mlp).__name__} ({n_critic})",
         flush=True,
     )
     return runner
@@ -217,7 +219,8 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
         resume = None
     elif resume is None and (run_dir / "latest.pt").exists():
         raise ValueError(
-            f"{run_dir} already holds a run with checkpoints: continue it with --resume {run_dir}, or choose another --run-dir"
+            f"{run_dir} already holds a run with checkpoints: continue it with --resume {run_dir}, "
+            "or choose another --run-dir"
         )
     validate(cfg)
     if run_dir.is_dir() and (stale := remove_stale_temporaries(run_dir)):
@@ -244,7 +247,8 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
     done = 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1
     remaining = cfg.iterations - done
     print(
-        f"[skoop] {cfg.algo} on {cfg.task}: {cfg.num_envs} envs, iterations {done}..{cfg.iterations}, device {cfg.device}, run {run_dir}",
+        f"[skoop] {cfg.algo} on {cfg.task}: {cfg.num_envs} envs, iterations {done}..{cfg.iterations}, "
+        f"device {cfg.device}, run {run_dir}",
         flush=True,
     )
     if remaining <= 0:
@@ -259,7 +263,8 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
         if it is not None:
             runner.save_interrupted(run_dir / f"model_{it}.pt")
             print(
-                f"\n[skoop] interrupted: checkpoint of iteration {it + 1} in {run_dir}; resume with skoop train --resume {run_dir}",
+                f"\n[skoop] interrupted: checkpoint of iteration {it + 1} in {run_dir}; "
+                f"resume with skoop train --resume {run_dir}",
                 file=sys.stderr,
             )
         else:

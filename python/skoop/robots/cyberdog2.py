@@ -104,7 +104,7 @@ def point_inertia(m: float, d: tuple[float, float, float]) -> tuple[float, float
 
 
 def _add(*tensors: tuple[float, ...]) -> tuple[float, ...]:
-    return tuple(sum(c) for c in zip(*tensors))
+    return tuple(sum(c) for c in zip(*tensors, strict=True))
 
 
 # trunk plus the four abduction rotors at the hip joints (symmetric: COM at the origin)
@@ -141,19 +141,22 @@ def _leg(name: str) -> str:
     sy = 1 if name[1] == "L" else -1
     lo, hi = THIGH_LIMITS[name[0]]
     end = tuple(c * CALF_CAPSULE_LEN / L_CALF for c in FOOT)
+    hip_fromto = _vec(0, sy * (HIP_CY - HIP_L / 2), 0, 0, sy * (HIP_CY + HIP_L / 2), 0)
+    thigh_fromto = _vec(0, 0, 0, 0, 0, CALF_Z)
+    calf_fromto = _vec(0, 0, 0, *end)
     return f"""
       <body name="{name}_hip" pos="{_vec(sx * HIP_X, sy * HIP_Y, 0)}">
         <inertial pos="{_vec(0, sy * HIP_CY, 0)}" mass="{_num(M_HIP_LINK)}" diaginertia="{_vec(*I_HIP_LINK)}"/>
         <joint name="{name}_hip" class="hip"/>
-        <geom name="{name}_hip" class="collision" type="cylinder" size="{_num(HIP_R)}" fromto="{_vec(0, sy * (HIP_CY - HIP_L / 2), 0, 0, sy * (HIP_CY + HIP_L / 2), 0)}"/>
+        <geom name="{name}_hip" class="collision" type="cylinder" size="{_num(HIP_R)}" fromto="{hip_fromto}"/>
         <body name="{name}_thigh" pos="{_vec(0, sy * THIGH_Y, 0)}">
           <inertial pos="{_vec(0, 0, Z_THIGH_COM)}" mass="{_num(M_THIGH_LINK)}" diaginertia="{_vec(*I_THIGH_LINK)}"/>
           <joint name="{name}_thigh" class="thigh" range="{_vec(lo, hi)}"/>
-          <geom name="{name}_thigh" class="collision" type="capsule" size="{_num(THIGH_R)}" fromto="{_vec(0, 0, 0, 0, 0, CALF_Z)}"/>
+          <geom name="{name}_thigh" class="collision" type="capsule" size="{_num(THIGH_R)}" fromto="{thigh_fromto}"/>
           <body name="{name}_calf" pos="{_vec(0, 0, CALF_Z)}">
             <inertial pos="{_vec(FOOT[0] / 2, 0, FOOT[2] / 2)}" mass="{_num(M_CALF)}" diaginertia="{_vec(*I_CALF)}"/>
             <joint name="{name}_calf" class="calf"/>
-            <geom name="{name}_calf" class="collision" type="capsule" size="{_num(CALF_R)}" fromto="{_vec(0, 0, 0, *end)}"/>
+            <geom name="{name}_calf" class="collision" type="capsule" size="{_num(CALF_R)}" fromto="{calf_fromto}"/>
             <body name="{name}_foot" pos="{_vec(*FOOT)}">
               <inertial pos="0 0 0" mass="{_num(M_FOOT)}" diaginertia="{_vec(*I_FOOT)}"/>
               <geom name="{name}_foot" class="foot"/>
@@ -184,7 +187,8 @@ def mjcf() -> str:
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
   <!-- dt 0.005 [spec]; implicitfast integrates the actuators' kv (Kd) implicitly: with Kd 3 and a calf
        inertia near 0.008 kg m^2 (armature included) explicit Euler sits at its stability edge -->
-  <option timestep="0.005" integrator="implicitfast" solver="Newton" cone="pyramidal" iterations="10" ls_iterations="10"/>
+  <option timestep="0.005" integrator="implicitfast" solver="Newton" cone="pyramidal" \
+iterations="10" ls_iterations="10"/>
   <default>
     <joint armature="{_num(ARMATURE)}" damping="{_num(DAMPING)}" frictionloss="{_num(FRICTIONLOSS)}"/>
     <!-- PD Kp {_num(KP)}, Kd {_num(KD)}, torque limit {_num(EFFORT)} N m [spec]; targets are not clipped -->

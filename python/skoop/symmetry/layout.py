@@ -282,7 +282,7 @@ class ObservationLayout:
         actions = {}
         for gen in group.generators:
             perm, signs = [], []
-            for f, off in zip(self.fields, self.offsets):
+            for f, off in zip(self.fields, self.offsets, strict=False):
                 try:
                     p, s = f.kind.action(gen)
                 except SymmetryError as e:

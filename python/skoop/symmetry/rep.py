@@ -35,7 +35,7 @@ class IsotypicDecomposition:
     @property
     def slices(self) -> tuple[slice, ...]:
         ends = np.cumsum((0,) + self.dims)
-        return tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:]))
+        return tuple(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True))
 
     def block(self, irrep: int) -> np.ndarray:
         """Q's columns spanning the isotypic subspace of `irrep` (d x dims[irrep])."""
@@ -209,7 +209,9 @@ class Rep:
             )
         mats = {}
         for i, gen in enumerate(group.generators):
-            diag = np.concatenate([np.full(d, float(group.character(s, 1 << i))) for s, d in zip(group.irreps, dims)])
+            diag = np.concatenate(
+                [np.full(d, float(group.character(s, 1 << i))) for s, d in zip(group.irreps, dims, strict=True)]
+            )
             mats[gen] = np.diag(diag)
         return cls(group, mats, name)
 

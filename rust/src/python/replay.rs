@@ -226,8 +226,8 @@ impl PySequenceReplay {
             state_dim: count_item(state, "state_dim")?,
             action_dim: count_item(state, "action_dim")?,
             horizon: count_item(state, "horizon")?,
-            alpha: real(&format!("replay state 'alpha'"), &item(state, "alpha")?)?,
-            eps: real(&format!("replay state 'eps'"), &item(state, "eps")?)?,
+            alpha: real_item(state, "alpha")?,
+            eps: real_item(state, "eps")?,
         };
         config.validate()?;
         let (s, n) = (config.slots(), config.num_envs);
@@ -262,6 +262,11 @@ impl PySequenceReplay {
     }
 }
 
+/// How an error names the state's field `key`.
+fn field(key: &str) -> String {
+    format!("replay state '{key}'")
+}
+
 fn item<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
     d.get_item(key)?
         .ok_or_else(|| PyKeyError::new_err(format!("replay state is missing the key '{key}'")))
@@ -269,16 +274,20 @@ fn item<'py>(d: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, PyAny>> {
 
 /// A count field of the state (0 allowed: `validate` judges each field).
 fn count_item(d: &Bound<'_, PyDict>, key: &str) -> PyResult<usize> {
-    count(&format!("replay state '{key}'"), &item(d, key)?, 0)
+    count(&field(key), &item(d, key)?, 0)
 }
 
 fn integer_item(d: &Bound<'_, PyDict>, key: &str) -> PyResult<i128> {
-    integer(&format!("replay state '{key}'"), &item(d, key)?)
+    integer(&field(key), &item(d, key)?)
+}
+
+fn real_item(d: &Bound<'_, PyDict>, key: &str) -> PyResult<f64> {
+    real(&field(key), &item(d, key)?)
 }
 
 fn flat<T: Element + Clone>(d: &Bound<'_, PyDict>, key: &str, dtype: &str, shape: &[usize]) -> PyResult<Vec<T>> {
     let obj = item(d, key)?;
-    let name = format!("replay state '{key}'");
+    let name = field(key);
     let a = typed::<T>(&obj, &name, dtype)?;
     let expected: Vec<Option<usize>> = shape.iter().map(|&v| Some(v)).collect();
     check_shape(&name, a.shape(), &expected)?;
@@ -286,7 +295,7 @@ fn flat<T: Element + Clone>(d: &Bound<'_, PyDict>, key: &str, dtype: &str, shape
 }
 
 fn flat_bools(d: &Bound<'_, PyDict>, key: &str, shape: &[usize]) -> PyResult<Vec<bool>> {
-    let name = format!("replay state '{key}'");
+    let name = field(key);
     let (values, got) = bools(&item(d, key)?, &name, false)?;
     let expected: Vec<Option<usize>> = shape.iter().map(|&v| Some(v)).collect();
     check_shape(&name, &got, &expected)?;

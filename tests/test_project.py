@@ -1,6 +1,8 @@
 """The README's set-up commands and CI stay in step."""
 
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -98,3 +100,14 @@ def test_the_dependency_scan_sees_the_packages_imports():
     found = imported_top_level_modules()
     assert {"numpy", "torch", "mujoco", "rsl_rl", "yaml", "tensordict"} <= set(found)
     assert not {"json", "math", "typing", "skoop"} & set(found)
+
+
+LINTED = ("python", "tests", "benches")
+
+
+def test_sources_pass_ruff_lint_and_format():
+    """`ruff check` and `ruff format --check` with pyproject.toml's [tool.ruff]
+    settings (ruff comes with the test extra)."""
+    for args in (["check"], ["format", "--check"]):
+        done = subprocess.run([sys.executable, "-m", "ruff", *args, *LINTED], cwd=ROOT, capture_output=True, text=True)
+        assert done.returncode == 0, f"ruff {' '.join(args)} found problems:\n{done.stdout}{done.stderr}"

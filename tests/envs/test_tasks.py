@@ -194,7 +194,7 @@ def test_the_log_says_which_termination_ended_each_episode(name):
             np.testing.assert_array_equal(log[f"termination/{k}"], v)
             seen[k] = seen.get(k, 0) + v.sum()
         # a contact ending names the bodies that touched
-        bodies = np.stack([fin[f"ended_by_contact_{b}"] for b in task.termination_bodies()])
+        bodies = np.stack([fin[f"ended_by_contact_{b}"] for b in task.banned_bodies])
         np.testing.assert_array_equal(bodies.any(axis=0), flags["contact"] > 0)
     assert seen.get("contact", 0) > 0, "random actions end episodes by banned contacts"
 
@@ -217,3 +217,28 @@ def test_a_terminated_episode_is_flagged_by_its_term_only():
     row = int(np.flatnonzero(fin["ids"] == 0)[0])
     ended = {k.removeprefix("ended_by_") for k, v in fin.items() if k.startswith("ended_by_") and v[row]}
     assert ended == {"joint_limit"}
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_termination_thresholds_come_from_the_config(name):
+    """Each shared term reads its threshold from cfg.terminations: a joint 0.2 rad
+    from where it was, a rear foot 5 cm up and a thigh 4 deg from its limit end
+    the episode at the reference's thresholds and not at looser ones."""
+    from skoop.envs import terminations as T
+
+    def probe(**thresholds):
+        cfg = small(name)
+        cfg.terminations = dataclasses.replace(cfg.terminations, **thresholds)
+        task = make_task(name, cfg)
+        task.step(np.zeros((8, task.nj)))
+        task.episode_step[:] = 10  # inside the get-up window
+        task.prev_joint_pos[:] = task.joint_pos
+        task.prev_joint_pos[0, 1] -= 0.4  # env 0: a jump of 0.4 rad
+        task.foot_height[1, task.rear_ids[0]] = 0.07  # env 1: a rear foot 7 cm up
+        task.joint_pos[2, 1] = task.q_limits[1][1] - np.radians(4)  # env 2: a thigh 4 deg from its limit
+        return T.joint_jump(task)[:3], T.rear_foot_up(task)[:3], T.joint_limit(task)[:3]
+
+    jump, foot, limit = probe()
+    assert jump[0] and foot[1] and limit[2]
+    jump, foot, limit = probe(joint_jump=0.5, rear_foot_height=0.08, joint_limit_margin=np.radians(3))
+    assert not (jump[0] or foot[1] or limit[2])

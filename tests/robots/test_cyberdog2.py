@@ -85,3 +85,13 @@ def test_unknown_robot_and_broken_models():
     ).compile()
     with pytest.raises(ValueError, match="leg joints"):
         CYBERDOG2.check(broken)
+
+
+def test_body_groups_name_the_spec_s_bodies():
+    r = CYBERDOG2
+    assert r.bodies("base", "thigh") == ("base", "FL_thigh", "FR_thigh", "RL_thigh", "RR_thigh")
+    assert r.bodies("front foot", "rear calf") == ("FL_foot", "FR_foot", "RL_calf", "RR_calf")
+    assert set(r.bodies("base", "hip", "thigh", "calf", "foot")) == set(r.contact_bodies)
+    for bad in ("thighs", "middle foot", "front left foot", ""):
+        with pytest.raises(ValueError, match="no body group"):
+            r.bodies(bad)

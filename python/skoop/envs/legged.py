@@ -10,7 +10,6 @@ terminations; everything else happens here, vectorised over all envs.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields, replace
 from typing import Literal
@@ -20,6 +19,7 @@ import numpy as np
 
 from skoop.envs import rotations as rot
 from skoop.envs.sim import BatchedSim
+from skoop.envs.terminations import TerminationConfig
 from skoop.robots import RobotSpec
 from skoop.symmetry import C2, Axial, Field, Invariant, Joints, Named, ObservationLayout, Polar, Rep
 
@@ -152,6 +152,7 @@ class LeggedConfig:
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     reward_curriculum: RewardCurriculumConfig = field(default_factory=RewardCurriculumConfig)
     allow_contact_steps: int = 30  # the first steps in which feet and rear calves may touch
+    terminations: TerminationConfig = field(default_factory=TerminationConfig)
     joint_vel_scale: float = 0.0  # the reference feeds joint velocities x 0
     # A CPU training aid, off in the paper's presets (it changes the start-state
     # distribution, so it is a task change): this share of the envs that reset
@@ -313,8 +314,9 @@ class LeggedTask:
         for name, fired in self.termination_last.items():  # why each episode ended (several may fire at once)
             out[f"ended_by_{name}"] = fired[ids].astype(np.float64)
         if "contact" in self.termination_last:  # and which banned bodies touched, where a contact ended it
-            touching = self.contact(self.termination_bodies(), 1.0)[ids] & self.termination_last["contact"][ids, None]
-            for j, body in enumerate(self.termination_bodies()):
+            force = self.cfg.terminations.contact_force
+            touching = self.contact(self.banned_bodies, force)[ids] & self.termination_last["contact"][ids, None]
+            for j, body in enumerate(self.banned_bodies):
                 out[f"ended_by_contact_{body}"] = touching[:, j].astype(np.float64)
         return out
 
@@ -345,8 +347,7 @@ class LeggedTask:
         self.q_soft_limits = (mid - 0.95 * half, mid + 0.95 * half)
         self.feet = [f"{leg}_foot" for leg in r.legs]
         # rear (R*) and front (F*) legs by name, and their indices into robot.legs
-        self.rear_legs = tuple(leg for leg in r.legs if leg[0] == "R")
-        self.front_legs = tuple(leg for leg in r.legs if leg[0] == "F")
+        self.rear_legs, self.front_legs = r.rear_legs, r.front_legs
         self.rear_ids = np.array([r.legs.index(leg) for leg in self.rear_legs], dtype=np.int64)
         self.front_ids = np.array([r.legs.index(leg) for leg in self.front_legs], dtype=np.int64)
         self.leg_of_joint = np.repeat(np.arange(len(r.legs)), len(r.joint_kinds))
@@ -690,28 +691,17 @@ class LeggedTask:
         self.termination_last = self.termination_terms()
         return np.logical_or.reduce(list(self.termination_last.values()))
 
+    @property
+    def banned_bodies(self) -> tuple[str, ...]:
+        """The bodies whose contact ends an episode, where a task's "contact"
+        term watches any (evaluation records which one touched)."""
+        return ()
+
     def termination_terms(self) -> dict[str, np.ndarray]:
-        """Named termination conditions, each (num_envs,) bool (TASKS.md's list);
-        tasks extend the dict with their own."""
-        s = self.episode_step
-        early = s <= self.cfg.allow_contact_steps
-        banned = self.contact(self.termination_bodies(), 1.0).any(axis=1)
-        allowed = self.contact(self.allowed_initial_bodies(), 1.0).any(axis=1)
-        lo, hi = self.q_limits
-        margin = math.radians(5)
-        window = (s >= 4) & (s <= self.cfg.allow_contact_steps)
-        return {
-            "contact": banned & ~(early & allowed),
-            "joint_limit": ((self.joint_pos < lo + margin) | (self.joint_pos > hi - margin)).any(axis=1) & (s > 3),
-            "rear_foot_up": (self.foot_height[:, self.rear_ids] > 0.06).any(axis=1) & window,
-            "joint_jump": (np.abs(self.joint_pos - self.prev_joint_pos) > 0.3).any(axis=1) & window,
-        }
-
-    def termination_bodies(self) -> tuple[str, ...]:
-        return ("base", "FR_thigh", "FL_thigh", "FR_calf", "FL_calf", "FR_foot", "FL_foot", "RL_thigh", "RR_thigh")
-
-    def allowed_initial_bodies(self) -> tuple[str, ...]:
-        return ("FL_foot", "FR_foot", "RL_foot", "RR_foot", "RL_calf", "RR_calf")
+        """Named termination conditions, each (num_envs,) bool: the task file
+        declares them (terms in envs/terminations.py, thresholds in
+        cfg.terminations); the time-out is added apart."""
+        raise NotImplementedError(f"{type(self).__name__} declares no termination terms")
 
     def _handle_resets(self, ids: np.ndarray) -> dict:
         log: dict[str, float | np.ndarray] = {}

@@ -62,6 +62,33 @@ class RobotSpec:
         return np.array([by_kind[k] for _ in self.legs for k in self.joint_kinds])
 
     @property
+    def front_legs(self) -> tuple[str, ...]:
+        return tuple(leg for leg in self.legs if leg.startswith("F"))
+
+    @property
+    def rear_legs(self) -> tuple[str, ...]:
+        return tuple(leg for leg in self.legs if leg.startswith("R"))
+
+    def bodies(self, *groups: str) -> tuple[str, ...]:
+        """Body names of groups, in the order given: "base", a link of every
+        leg ("thigh"), or of the front or rear legs only ("front foot")."""
+        names: list[str] = []
+        for group in groups:
+            words = group.split()
+            if words == ["base"]:
+                names.append(self.base_body)
+                continue
+            sides = {"front": self.front_legs, "rear": self.rear_legs}
+            legs = sides.get(words[0]) if len(words) == 2 else self.legs if len(words) == 1 else None
+            if legs is None or words[-1] not in self.links:
+                raise ValueError(
+                    f"robot {self.name!r}: no body group {group!r}; groups are 'base', a link "
+                    f"{list(self.links)}, or 'front <link>' / 'rear <link>'"
+                )
+            names += [f"{leg}_{words[-1]}" for leg in legs]
+        return tuple(names)
+
+    @property
     def contact_bodies(self) -> tuple[str, ...]:
         return (self.base_body,) + tuple(f"{leg}_{link}" for leg in self.legs for link in self.links)
 

@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from skoop.envs import rewards as R
+from skoop.envs import terminations as T
 from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm, PenaltyWeights, RewardCurriculumConfig, add_floor
 from skoop.robots.cyberdog2 import box_inertia
 from skoop.symmetry import Custom, Field, Invariant, Joints, Named, Polar
@@ -55,6 +56,11 @@ class DoorConfig:
 
 
 @dataclass
+class DoorTerminationConfig(T.TerminationConfig):
+    front_foot_z: float = 0.02  # m: a front foot this low after move_after_steps (the robot dropped to four legs)
+
+
+@dataclass
 class PushDoorConfig(LeggedConfig):
     history: int = 5
     rewards: PushDoorRewards = field(default_factory=PushDoorRewards)
@@ -62,11 +68,17 @@ class PushDoorConfig(LeggedConfig):
     door: DoorConfig = field(default_factory=DoorConfig)
     upright_lean: float = 0.2
     move_after_steps: int = 80  # forward progress counts, and front feet may not touch, after this
+    terminations: DoorTerminationConfig = field(default_factory=DoorTerminationConfig)
     backward_push: float = 0.2  # m/s: every push also slows v_x by up to this (REFERENCE_NOTES 4.2)
 
     def mirrored(self) -> PushDoorConfig:
         """The mirrored task: the door on the other side."""
         return replace(self, door=replace(self.door, side="left" if self.door.side == "right" else "right"))
+
+
+def front_foot_down(t: PushDoor) -> np.ndarray:
+    low = (t.foot_pos[:, t.front_ids, 2] < t.cfg.terminations.front_foot_z).any(axis=1)
+    return low & (t.episode_step > t.cfg.move_after_steps)
 
 
 def door_opened(travel: np.ndarray, hinge_angle: np.ndarray) -> np.ndarray:
@@ -251,14 +263,22 @@ class PushDoor(LeggedTask):
             self.episode_step > self.cfg.allow_contact_steps
         )
 
-    def termination_bodies(self) -> tuple[str, ...]:
-        return PENALISED
+    # --- terminations (TASKS.md): contact on the base, thighs or calves; a joint at
+    # its limit; lifting a rear foot or jerking a joint while getting up; a front
+    # foot down once the robot should walk on its rear legs
+
+    @property
+    def banned_bodies(self) -> tuple[str, ...]:
+        return self.robot.bodies("base", "thigh", "calf")
 
     def termination_terms(self) -> dict[str, np.ndarray]:
-        low_front_foot = (self.foot_pos[:, self.front_ids, 2] < 0.02).any(axis=1) & (
-            self.episode_step > self.cfg.move_after_steps
-        )
-        return super().termination_terms() | {"front_foot_down": low_front_foot}
+        return {
+            "contact": T.banned_contact(self, self.banned_bodies, self.robot.bodies("foot", "rear calf")),
+            "joint_limit": T.joint_limit(self),
+            "rear_foot_up": T.rear_foot_up(self),
+            "joint_jump": T.joint_jump(self),
+            "front_foot_down": front_foot_down(self),
+        }
 
     # --- success, at the end of an episode (TASKS.md)
 

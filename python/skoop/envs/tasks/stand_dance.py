@@ -10,6 +10,7 @@ import numpy as np
 
 from skoop.envs import rewards as R
 from skoop.envs import rotations as rot
+from skoop.envs import terminations as T
 from skoop.envs.commands import CommandConfig, HeadingCommands
 from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm, PenaltyWeights
 from skoop.symmetry import Field, Joints, Named, Polar, VelocityCommand
@@ -107,6 +108,22 @@ class StandDance(LeggedTask):
             "lift_up_linear": lambda: R.lift_up_linear(self),
             "tilt_rate": lambda: R.tilt_rate(self, lean, self.cfg.tilt_rate_gate_cos),
             **self.penalty_terms(PENALISED),
+        }
+
+    # --- terminations (TASKS.md): contact on the base, thighs, front calves or
+    # front feet; a joint at its limit; lifting a rear foot or jerking a joint
+    # while getting up
+
+    @property
+    def banned_bodies(self) -> tuple[str, ...]:
+        return self.robot.bodies("base", "thigh", "front calf", "front foot")
+
+    def termination_terms(self) -> dict[str, np.ndarray]:
+        return {
+            "contact": T.banned_contact(self, self.banned_bodies, self.robot.bodies("foot", "rear calf")),
+            "joint_limit": T.joint_limit(self),
+            "rear_foot_up": T.rear_foot_up(self),
+            "joint_jump": T.joint_jump(self),
         }
 
     # --- commands and their curriculum

@@ -242,3 +242,15 @@ def test_termination_thresholds_come_from_the_config(name):
     assert jump[0] and foot[1] and limit[2]
     jump, foot, limit = probe(joint_jump=0.5, rear_foot_height=0.08, joint_limit_margin=np.radians(3))
     assert not (jump[0] or foot[1] or limit[2])
+
+
+def test_link_mass_ranges_come_from_the_config():
+    cfg = small("stand-dance")
+    cfg.randomization.link_mass = dataclasses.replace(cfg.randomization.link_mass, thigh=(0.2, 0.3), foot=(0.0, 0.0))
+    task = make_task("stand-dance", cfg)
+    kinds = np.array([name.split("_")[-1] for name in task.contact_names])
+    thighs = task.link_mass_offset[:, kinds == "thigh"]
+    assert np.all((thighs >= 0.2) & (thighs <= 0.3))
+    assert np.all(task.link_mass_offset[:, kinds == "foot"] == 0.0)
+    calves = task.link_mass_offset[:, kinds == "calf"]
+    assert np.all(np.abs(calves) <= 0.05) and calves.std() > 0  # the default range, still drawn

@@ -36,6 +36,17 @@ class ControlConfig:
 
 
 @dataclass
+class LinkMassRanges:
+    """Mass added to each link of a leg, kg, by link (RobotSpec.links), drawn per
+    env and link; a draw never takes away more than half of a link's mass."""
+
+    hip: tuple[float, float] = (0.0, 0.1)
+    thigh: tuple[float, float] = (-0.05, 0.05)
+    calf: tuple[float, float] = (-0.05, 0.05)
+    foot: tuple[float, float] = (-0.01, 0.01)
+
+
+@dataclass
 class RandomizationConfig:
     """Ranges drawn per env; set `enabled=False` for nominal physics."""
 
@@ -47,6 +58,7 @@ class RandomizationConfig:
     joint_friction: tuple[float, float] = (0.03, 0.08)
     joint_damping: tuple[float, float] = (0.02, 0.06)
     link_masses: bool = True
+    link_mass: LinkMassRanges = field(default_factory=LinkMassRanges)
     gain_factor: tuple[float, float] = (0.8, 1.2)  # Kp, Kd per joint, redrawn at each reset
     push_interval_s: float = 5.0
     push_velocity: float = 0.2  # m/s added to the base v_xy (0 disables pushes)
@@ -460,14 +472,16 @@ class LeggedTask:
         self.link_mass_offset = np.zeros((n, len(self.contact_names)))
         if on and dr.link_masses:
             for i, name in enumerate(self.contact_names):
-                link, mass = name.split("_")[-1], nominal[name]
-                lo, hi = {
-                    "hip": (0.0, 0.1),
-                    "thigh": (max(-0.05, -mass / 2), 0.05),
-                    "calf": (max(-0.05, -mass / 2), 0.05),
-                    "foot": (max(-0.01, -mass / 2), 0.01),
-                }.get(link, (0.0, 0.0))
-                self.link_mass_offset[:, i] = self.rng.uniform(lo, hi, n)
+                link = name.split("_")[-1]
+                if name == self.robot.base_body:
+                    # the base has added_mass instead; its empty range still draws,
+                    # which keeps the random stream of earlier versions
+                    lo, hi = 0.0, 0.0
+                elif hasattr(dr.link_mass, link):
+                    lo, hi = getattr(dr.link_mass, link)
+                else:
+                    raise ValueError(f"randomization.link_mass has no range for the robot's link {link!r}")
+                self.link_mass_offset[:, i] = self.rng.uniform(max(lo, -nominal[name] / 2), hi, n)
         self.randomize_task_parameters()
         self._apply_physical_parameters()
 

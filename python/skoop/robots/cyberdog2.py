@@ -30,6 +30,7 @@ import math
 import sys
 from pathlib import Path
 
+from skoop.robots.inertia import add_inertia, box_inertia, cylinder_inertia, point_inertia
 from skoop.robots.spec import RobotSpec
 
 # --- published figures [spec]
@@ -86,33 +87,12 @@ def _vec(*xs: float) -> str:
     return " ".join(_num(x) for x in xs)
 
 
-def box_inertia(m: float, a: float, b: float, c: float) -> tuple[float, float, float]:
-    """Uniform solid box of full sizes a, b, c: diagonal inertia at its centre."""
-    return (m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12)
-
-
-def cylinder_inertia(m: float, r: float, h: float, axis: int) -> tuple[float, ...]:
-    """Uniform solid cylinder: m r^2 / 2 about its axis, m (3 r^2 + h^2) / 12 across."""
-    along, across = m * r * r / 2, m * (3 * r * r + h * h) / 12
-    return tuple(along if k == axis else across for k in range(3))
-
-
-def point_inertia(m: float, d: tuple[float, float, float]) -> tuple[float, float, float]:
-    """Parallel-axis term of a point mass at offset d on a body axis (so diagonal)."""
-    x, y, z = d
-    return (m * (y * y + z * z), m * (x * x + z * z), m * (x * x + y * y))
-
-
-def _add(*tensors: tuple[float, ...]) -> tuple[float, ...]:
-    return tuple(sum(c) for c in zip(*tensors, strict=True))
-
-
 # trunk plus the four abduction rotors at the hip joints (symmetric: COM at the origin)
 M_BASE = M_TRUNK + 4 * M_ROTOR
 I_BASE = box_inertia(M_TRUNK, *TRUNK_INERTIA_BOX)
 for _sx in (1, -1):
     for _sy in (1, -1):
-        I_BASE = _add(
+        I_BASE = add_inertia(
             I_BASE,
             cylinder_inertia(M_ROTOR, ROTOR_R, ROTOR_H, 0),
             point_inertia(M_ROTOR, (_sx * HIP_X, _sy * HIP_Y, 0)),
@@ -123,7 +103,7 @@ I_HIP_LINK = cylinder_inertia(M_HIP_LINK, HIP_R, HIP_L, 1)
 # thigh plus the knee-motor rotor at the thigh joint
 M_THIGH_LINK = M_THIGH + M_ROTOR
 Z_THIGH_COM = M_THIGH * THIGH_COM_Z / M_THIGH_LINK
-I_THIGH_LINK = _add(
+I_THIGH_LINK = add_inertia(
     box_inertia(M_THIGH, *THIGH_INERTIA_BOX),
     point_inertia(M_THIGH, (0, 0, THIGH_COM_Z - Z_THIGH_COM)),
     cylinder_inertia(M_ROTOR, ROTOR_R, ROTOR_H, 1),

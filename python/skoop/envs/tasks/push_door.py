@@ -19,7 +19,7 @@ import numpy as np
 from skoop.envs import rewards as R
 from skoop.envs import terminations as T
 from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm, PenaltyWeights, RewardCurriculumConfig, add_floor
-from skoop.robots.cyberdog2 import box_inertia
+from skoop.robots.inertia import box_inertia
 from skoop.symmetry import Custom, Field, Invariant, Joints, Named, Polar
 
 PANEL = (0.9, 0.05, 2.8)  # m

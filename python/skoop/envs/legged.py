@@ -264,13 +264,16 @@ class LeggedTask:
         """Reward functions by name; their weights are the fields of cfg.rewards."""
         raise NotImplementedError
 
-    def penalty_terms(self, penalised: tuple[str, ...]) -> dict[str, Callable[[], np.ndarray]]:
-        """The shared penalties of PenaltyWeights (the collision count over `penalised`)."""
+    def penalty_terms(
+        self, penalised: tuple[str, ...], feet_clearance: Callable[[], np.ndarray] | None = None
+    ) -> dict[str, Callable[[], np.ndarray]]:
+        """The shared penalties of PenaltyWeights (the collision count over
+        `penalised`); a task with its own swing profile passes `feet_clearance`."""
         from skoop.envs import rewards as R
 
         return {
             "feet_slip": lambda: R.feet_slip(self),
-            "feet_clearance": lambda: R.feet_clearance(self),
+            "feet_clearance": feet_clearance or (lambda: R.feet_clearance(self)),
             "collision": lambda: R.collision(self, penalised),
             "torque_limits": lambda: R.torque_limits(self),
             "rear_air": lambda: R.rear_air(self),

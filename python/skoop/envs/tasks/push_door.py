@@ -43,6 +43,18 @@ class PushDoorRewards(PenaltyWeights):
 
 
 @dataclass
+class DoorRewardShape:
+    """The door task's own reward parameters (REFERENCE_NOTES 4.2)."""
+
+    forward_velocity: float = 0.5  # m/s: only_move_forward's target world velocity, along x
+    forward_width: float = 0.05  # (m/s)^2: its exp(-error^2 / width)
+    walking_height: float = 0.35  # m: it counts only with the base above this
+    too_upright_angle: float = 0.05  # rad: not_too_upright penalises the body x axis within this of vertical
+    swing_height: float = 0.05  # m: feet_clearance lifts a rear foot this high over ...
+    foot_clearance: float = 0.02  # m: ... this resting height
+
+
+@dataclass
 class DoorConfig:
     side: Literal["right", "left"] = "right"  # training uses the right-opening door only
     density: tuple[float, float] = (200.0, 250.0)  # kg/m^3
@@ -64,6 +76,7 @@ class DoorTerminationConfig(T.TerminationConfig):
 class PushDoorConfig(LeggedConfig):
     history: int = 5
     rewards: PushDoorRewards = field(default_factory=PushDoorRewards)
+    reward_shape: DoorRewardShape = field(default_factory=DoorRewardShape)
     reward_curriculum: RewardCurriculumConfig = field(default_factory=lambda: RewardCurriculumConfig(initial=0.4))
     door: DoorConfig = field(default_factory=DoorConfig)
     upright_lean: float = 0.2
@@ -74,6 +87,32 @@ class PushDoorConfig(LeggedConfig):
     def mirrored(self) -> PushDoorConfig:
         """The mirrored task: the door on the other side."""
         return replace(self, door=replace(self.door, side="left" if self.door.side == "right" else "right"))
+
+
+# --- the door task's own reward terms (before their weights)
+
+
+def only_move_forward(t: PushDoor) -> np.ndarray:
+    """Walking at the target velocity along world x, on the rear legs, once it should move."""
+    shape = t.cfg.reward_shape
+    error = t.base_lin_vel_world - [shape.forward_velocity, 0.0, 0.0]
+    tracking = np.exp(-np.sum(error**2, axis=1) / shape.forward_width)
+    return tracking * (t.base_pos[:, 2] > shape.walking_height) * (t.episode_step > t.cfg.move_after_steps)
+
+
+def not_too_upright(t: PushDoor) -> np.ndarray:
+    """The body x axis nearly vertical (the robot should lean into its walk)."""
+    return np.arccos(np.clip(t.body_x[:, 2], -1.0, 1.0)) < t.cfg.reward_shape.too_upright_angle
+
+
+def alternating_feet_clearance(t: PushDoor) -> np.ndarray:
+    """The door's feet_clearance: the rear feet lift by turns, RL on +sin 2 pi phi and RR
+    on -sin, to swing_height x the positive part over foot_clearance; after the first steps."""
+    shape = t.cfg.reward_shape
+    s = np.sin(2 * np.pi * t.gait_index)
+    turn = np.array([1.0 if leg == "RL" else -1.0 for leg in t.rear_legs])
+    target = shape.swing_height * np.clip(s[:, None] * turn, 0.0, None) + shape.foot_clearance
+    return np.sum((target - t.foot_height[:, t.rear_ids]) ** 2, axis=1) * (t.episode_step > t.cfg.allow_contact_steps)
 
 
 def front_foot_down(t: PushDoor) -> np.ndarray:
@@ -239,29 +278,15 @@ class PushDoor(LeggedTask):
         return R.upright_vector(self, self.cfg.upright_lean)
 
     def reward_terms(self):
-        lean, after = self.cfg.upright_lean, self.cfg.move_after_steps
+        lean = self.cfg.upright_lean
         return {
-            "only_move_forward": lambda: (
-                np.exp(-np.sum((self.base_lin_vel_world - [0.5, 0.0, 0.0]) ** 2, axis=1) / 0.05)
-                * (self.base_pos[:, 2] > 0.35)
-                * (self.episode_step > after)
-            ),
+            "only_move_forward": lambda: only_move_forward(self),
             "face_forward": lambda: 1.0 - np.cos(self.heading),
-            "not_too_upright": lambda: np.arccos(np.clip(self.body_x[:, 2], -1.0, 1.0)) < 0.05,
+            "not_too_upright": lambda: not_too_upright(self),
             "upright": lambda: R.upright(self, lean),
             "lift_up_linear": lambda: R.lift_up_linear(self, relative_to_feet=False),
-            **self.penalty_terms(PENALISED),
-            "feet_clearance": self._feet_clearance,  # the door task's own swing profile
+            **self.penalty_terms(PENALISED, feet_clearance=lambda: alternating_feet_clearance(self)),
         }
-
-    def _feet_clearance(self) -> np.ndarray:
-        """Rear feet lift by turns: targets 0.05 clip([sin 2 pi phi, -sin 2 pi phi], 0) + 0.02."""
-        s = np.sin(2 * np.pi * self.gait_index)
-        turn = np.array([1.0 if leg == "RL" else -1.0 for leg in self.rear_legs])  # RL on +sin, RR on -sin
-        target = 0.05 * np.clip(s[:, None] * turn, 0.0, None) + 0.02
-        return np.sum((target - self.foot_height[:, self.rear_ids]) ** 2, axis=1) * (
-            self.episode_step > self.cfg.allow_contact_steps
-        )
 
     # --- terminations (TASKS.md): contact on the base, thighs or calves; a joint at
     # its limit; lifting a rear foot or jerking a joint while getting up; a front

@@ -264,27 +264,6 @@ class LeggedTask:
         """Reward functions by name; their weights are the fields of cfg.rewards."""
         raise NotImplementedError
 
-    def penalty_terms(
-        self, penalised: tuple[str, ...], feet_clearance: Callable[[], np.ndarray] | None = None
-    ) -> dict[str, Callable[[], np.ndarray]]:
-        """The shared penalties of PenaltyWeights (the collision count over
-        `penalised`); a task with its own swing profile passes `feet_clearance`."""
-        from skoop.envs import rewards as R
-
-        return {
-            "feet_slip": lambda: R.feet_slip(self),
-            "feet_clearance": feet_clearance or (lambda: R.feet_clearance(self)),
-            "collision": lambda: R.collision(self, penalised),
-            "torque_limits": lambda: R.torque_limits(self),
-            "rear_air": lambda: R.rear_air(self),
-            "action_rate": lambda: R.action_rate(self),
-            "action_q_diff": lambda: R.action_q_diff(self),
-            "dof_vel": lambda: R.dof_vel(self),
-            "dof_acc": lambda: R.dof_acc(self),
-            "dof_pos_limits": lambda: R.dof_pos_limits(self),
-            "foot_shift": lambda: R.foot_shift(self),
-        }
-
     def shared_privileged_terms(self, contact_bodies: tuple[str, ...]) -> tuple[ObsTerm, ...]:
         """The critic's extras common to the tasks: base velocities, the
         randomised parameters mapped to [-1, 1], and contact flags."""

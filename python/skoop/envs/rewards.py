@@ -6,6 +6,7 @@ task file says which terms it uses, with which weight and parameters.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -159,3 +160,24 @@ def foot_shift(t: LeggedTask) -> np.ndarray:
     side = np.abs(t.foot_pos[:, front, 1] - t.first_foot_pos[:, front, 1])
     front_shift = np.hypot(back, side).mean(axis=1)
     return (rear_shift + front_shift) * (t.episode_step < t.cfg.allow_contact_steps)
+
+
+def shared_penalties(
+    t: LeggedTask, penalised: tuple[str, ...], swing_profile: Callable[[], np.ndarray] | None = None
+) -> dict[str, Callable[[], np.ndarray]]:
+    """The penalties of PenaltyWeights by name, for a task's reward_terms (the
+    collision count over `penalised`); a task whose rear feet follow another
+    swing profile passes its own feet_clearance term as `swing_profile`."""
+    return {
+        "feet_slip": lambda: feet_slip(t),
+        "feet_clearance": swing_profile or (lambda: feet_clearance(t)),
+        "collision": lambda: collision(t, penalised),
+        "torque_limits": lambda: torque_limits(t),
+        "rear_air": lambda: rear_air(t),
+        "action_rate": lambda: action_rate(t),
+        "action_q_diff": lambda: action_q_diff(t),
+        "dof_vel": lambda: dof_vel(t),
+        "dof_acc": lambda: dof_acc(t),
+        "dof_pos_limits": lambda: dof_pos_limits(t),
+        "foot_shift": lambda: foot_shift(t),
+    }

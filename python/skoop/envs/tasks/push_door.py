@@ -285,7 +285,7 @@ class PushDoor(LeggedTask):
             "not_too_upright": lambda: not_too_upright(self),
             "upright": lambda: R.upright(self, lean),
             "lift_up_linear": lambda: R.lift_up_linear(self, relative_to_feet=False),
-            **self.penalty_terms(PENALISED, feet_clearance=lambda: alternating_feet_clearance(self)),
+            **R.shared_penalties(self, PENALISED, swing_profile=lambda: alternating_feet_clearance(self)),
         }
 
     # --- terminations (TASKS.md): contact on the base, thighs or calves; a joint at

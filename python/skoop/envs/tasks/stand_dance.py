@@ -107,7 +107,7 @@ class StandDance(LeggedTask):
             "upright": lambda: R.upright(self, lean),
             "lift_up_linear": lambda: R.lift_up_linear(self),
             "tilt_rate": lambda: R.tilt_rate(self, lean, self.cfg.tilt_rate_gate_cos),
-            **self.penalty_terms(PENALISED),
+            **R.shared_penalties(self, PENALISED),
         }
 
     # --- terminations (TASKS.md): contact on the base, thighs, front calves or

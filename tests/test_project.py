@@ -111,3 +111,56 @@ def test_sources_pass_ruff_lint_and_format():
     for args in (["check"], ["format", "--check"]):
         done = subprocess.run([sys.executable, "-m", "ruff", *args, *LINTED], cwd=ROOT, capture_output=True, text=True)
         assert done.returncode == 0, f"ruff {' '.join(args)} found problems:\n{done.stdout}{done.stderr}"
+
+
+def runtime_imports(path: Path) -> set[str]:
+    """skoop modules a source file imports when it runs (anywhere in it, functions
+    included), leaving out `if TYPE_CHECKING:` blocks."""
+    import ast
+
+    tree = ast.parse(path.read_text(), str(path))
+    hidden = {
+        id(n)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.If) and getattr(node.test, "id", None) == "TYPE_CHECKING"
+        for child in node.body
+        for n in ast.walk(child)
+    }
+    found = set()
+    for node in ast.walk(tree):
+        if id(node) in hidden:
+            continue
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("skoop"):
+            found.add(node.module)
+            found.update(f"{node.module}.{a.name}" for a in node.names)
+        elif isinstance(node, ast.Import):
+            found.update(a.name for a in node.names if a.name.startswith("skoop"))
+    return found
+
+
+def test_the_package_has_no_import_cycles():
+    """No two modules of the package import each other at run time, directly or
+    through others; imports for type hints only (under TYPE_CHECKING) aside."""
+    package = ROOT / "python"
+    modules = {}
+    for path in sorted((package / "skoop").rglob("*.py")):
+        name = ".".join(path.relative_to(package).with_suffix("").parts).removesuffix(".__init__")
+        modules[name] = path
+    graph = {m: {i for i in runtime_imports(p) if i in modules and i != m} for m, p in modules.items()}
+    # a package's __init__ re-exporting its modules is not a cycle with them
+    graph = {m: {i for i in deps if not m.startswith(i + ".")} for m, deps in graph.items()}
+    state: dict[str, int] = {}
+
+    def visit(m: str, trail: list[str]) -> None:
+        state[m] = 1
+        for nxt in sorted(graph[m]):
+            if state.get(nxt) == 1:
+                cycle = trail[trail.index(nxt) :] + [nxt] if nxt in trail else [m, nxt]
+                raise AssertionError("import cycle: " + " -> ".join(cycle))
+            if nxt not in state:
+                visit(nxt, trail + [nxt])
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])

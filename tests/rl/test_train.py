@@ -359,6 +359,27 @@ def test_a_diverging_run_stops_with_the_last_good_state(tmp_path, monkeypatch, w
     assert all(torch.isfinite(v).all() for v in good["alg"]["actor_state_dict"].values())
 
 
+def test_a_simulation_that_blows_up_stops_the_run_as_a_divergence(tmp_path, monkeypatch):
+    """NaN observations from the env in the third rollout: the run stops with
+    the last good state, as for a non-finite update, not with a traceback."""
+    from skoop.envs import LeggedTask
+
+    cfg = tiny("stand-dance", "ppo", run_dir=tmp_path)
+    cfg.iterations = 10
+    real_step, calls, steps = LeggedTask.step, {"n": 0}, cfg.ppo.num_steps_per_env
+
+    def blowing_up(self, actions):
+        obs, *rest = real_step(self, actions)
+        calls["n"] += 1
+        if calls["n"] > 2 * steps + steps // 2:  # half-way through the third rollout
+            obs = {**obs, "policy": np.full_like(obs["policy"], np.nan)}
+        return (obs, *rest)
+
+    monkeypatch.setattr(LeggedTask, "step", blowing_up)
+    assert train(cfg) == EXIT_DIVERGED
+    assert torch.load(tmp_path / "last_good.pt", weights_only=False)["iter"] == 1
+
+
 def test_a_missing_gpu_is_named_before_anything_is_built(tmp_path, monkeypatch):
     monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
     with pytest.raises(ValueError, match="torch sees no CUDA device .*--device cpu"):

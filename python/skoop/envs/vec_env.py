@@ -10,6 +10,12 @@ from tensordict import TensorDict
 from skoop.envs.legged import LeggedTask
 
 
+class SimulationDiverged(FloatingPointError):
+    """The simulation returned NaN or infinite observations or rewards (the
+    physics blew up, usually under a diverged policy's actions); training
+    treats it as a divergence, as a non-finite update."""
+
+
 class RslRlVecEnv:
     def __init__(self, task: LeggedTask, device: str | torch.device = "cpu"):
         self.task = task
@@ -44,6 +50,7 @@ class RslRlVecEnv:
                 f"actions must have shape ({self.num_envs}, {self.num_actions}), got {tuple(actions.shape)}"
             )
         obs, rewards, dones, time_outs, log = self.task.step(actions.detach().to("cpu", torch.float64).numpy())
+        _refuse_non_finite({**obs, "rewards": rewards})
         # per-episode arrays (termination flags) as tensors: rsl-rl-lib's logger averages them over the iteration
         log = {k: torch.from_numpy(v) if isinstance(v, np.ndarray) else v for k, v in log.items()}
         extras = {"time_outs": torch.from_numpy(time_outs).to(self.device), "log": log}
@@ -53,3 +60,10 @@ class RslRlVecEnv:
             torch.from_numpy(dones).to(self.device),
             extras,
         )
+
+
+def _refuse_non_finite(outputs: dict[str, np.ndarray]) -> None:
+    for name, value in outputs.items():
+        if not np.isfinite(value).all():
+            envs = np.flatnonzero(~np.isfinite(value.reshape(len(value), -1)).all(axis=1))
+            raise SimulationDiverged(f"the simulation returned non-finite {name} in env(s) {envs[:5].tolist()}")

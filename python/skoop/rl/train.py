@@ -270,9 +270,7 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
         else:
             print("\n[skoop] interrupted before the first iteration finished: nothing saved", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except (FloatingPointError, ValueError) as e:
-        if not _diverged(e):
-            raise
+    except FloatingPointError as e:  # SkoopPPO's non-finite update, or the simulation's (SimulationDiverged)
         path = run_dir / "last_good.pt"
         saved = runner.save_last_good(path)
         where = f"the last good state is in {path}" if saved else "no iteration finished, nothing saved"
@@ -280,7 +278,3 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
         return EXIT_DIVERGED
     print(f"[skoop] done: {run_dir}", flush=True)
     return 0
-
-
-def _diverged(e: Exception) -> bool:
-    return isinstance(e, FloatingPointError) or "NaN" in str(e) or "Inf" in str(e) or "nonfinite" in str(e).lower()

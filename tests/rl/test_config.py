@@ -141,3 +141,18 @@ def test_a_cpu_preset_changes_the_learner_never_the_task(preset):
         assert env == env_default, f"{preset.name} changes the {task} task for {algo}"
         learners.add((cfg.num_envs, cfg.ppo.learning_rate, cfg.ppo.schedule, cfg.ppo.gamma, cfg.model.hidden_dims))
     assert len(learners) == 1, f"{preset.name} does not give every variant the same learner: {learners}"
+
+
+def test_a_variant_s_family_follows_from_its_declaration_not_its_name():
+    from skoop.rl.config import Variant
+
+    assert {name: v.family for name, v in VARIANTS.items()} == {
+        "ppo": "ppo",
+        "ppo-eqic": "ppo-eqic",
+        "skoop-nosym-nopred": "skoop",
+        "skoop-nosym": "skoop",
+        "skoop-nopred": "skoop",
+        "skoop": "skoop",
+    }
+    assert Variant(symmetric=True, koopman=None, predict=False).family == "ppo-eqic"
+    assert Variant(symmetric=False, koopman="cdae", predict=True).family == "skoop"

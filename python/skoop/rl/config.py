@@ -52,6 +52,12 @@ class Variant:
     koopman: Literal["cdae", "ecdae"] | None  # the autoencoder whose latent the critic gets
     predict: bool  # critic latent z_{k+1} = A f(x_k) + B u_k ("Pred") rather than z_k
 
+    @property
+    def family(self) -> str:
+        """Whose reference learning rate and widths it takes (REFERENCE_PPO):
+        every Koopman variant SKooP's, else the equivariant or the plain PPO's."""
+        return "skoop" if self.koopman is not None else "ppo-eqic" if self.symmetric else "ppo"
+
 
 VARIANTS: dict[str, Variant] = {
     "ppo": Variant(symmetric=False, koopman=None, predict=False),
@@ -150,9 +156,8 @@ def default_config(task: str = "stand-dance", algo: str = "skoop") -> TrainConfi
     env = task_config(task)
     if algo not in VARIANTS:
         raise KeyError(f"unknown algorithm {algo!r}; variants: {sorted(VARIANTS)}")
-    family = "ppo" if algo == "ppo" else "ppo-eqic" if algo == "ppo-eqic" else "skoop"
-    lr, hidden = REFERENCE_PPO[(task, family)]
     v = VARIANTS[algo]
+    lr, hidden = REFERENCE_PPO[(task, v.family)]
     cfg = TrainConfig(
         task=task, algo=algo, env=env, ppo=PPOConfig(learning_rate=lr), model=ModelConfig(hidden_dims=hidden)
     )

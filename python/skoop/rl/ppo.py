@@ -128,6 +128,8 @@ class SkoopPPO(PPO):
     def act(self, obs: TensorDict) -> torch.Tensor:
         if self.koopman is None:
             return super().act(obs)
+        # PPO.act's steps, with the sampled action written into the observations
+        # before the critic reads them (tests/rl/test_ppo.py pins PPO.act)
         self.transition.hidden_states = (self.actor.get_hidden_state(), self.critic.get_hidden_state())
         actions = self.actor(obs, stochastic_output=True).detach()
         obs[ACTION] = actions  # the predicted latent's input, stored with the observations

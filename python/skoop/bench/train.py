@@ -64,20 +64,11 @@ def _runner(task: str, algo: str, num_envs: int, threads: int, overrides: list[s
     runner = build(cfg, run_dir)
     runner.real_save = runner.save
     runner.save = lambda *args, **kw: None
-    runner.phase_times = {"collect": [], "learn": []}
-    real_log = runner.logger.log
-
-    def log(**kw):
-        runner.phase_times["collect"].append(kw["collect_time"])
-        runner.phase_times["learn"].append(kw["learn_time"])
-        return real_log(**kw)
-
-    runner.logger.log = log
     runner.total_iterations = 10**6
     runner.warm_up()
     runner.learn(1)
-    # every learn() opens a new TensorBoard writer: one is enough, and it is not what is timed
-    runner.logger.init_logging_writer = lambda: None
+    # every learn() would open a new TensorBoard writer: one is enough, and it is not what is timed
+    runner.logger.keep_writer = True
     return runner, cfg
 
 
@@ -119,11 +110,11 @@ def _interleaved(
                 runner.logger.writer.close()
     phases = {}
     for label, (runner, cfg) in runners.items():
-        collect = float(np.median(runner.phase_times["collect"][1:]))  # [0]: the untimed iteration
+        collect = float(np.median(runner.logger.phase_seconds["collect"][1:]))  # [0]: the untimed iteration
         phases[label] = {
             "steps_per_iteration": cfg.ppo.num_steps_per_env * sizes.num_envs,
             "collect_s": collect,
-            "learn_s": float(np.median(runner.phase_times["learn"][1:])),
+            "learn_s": float(np.median(runner.logger.phase_seconds["learn"][1:])),
             "checkpoint_s_per_it": checkpoint[label],
         }
     return times, phases

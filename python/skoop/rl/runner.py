@@ -18,6 +18,7 @@ from typing import Any, BinaryIO
 import numpy as np
 import torch
 from rsl_rl.runners import OnPolicyRunner
+from rsl_rl.utils.logger import Logger
 
 from skoop.envs import LeggedTask, RslRlVecEnv
 from skoop.nn import EquivariantNetwork, std_orbits
@@ -186,8 +187,35 @@ def _clock(seconds: float) -> str:
     return f"{minutes // 60:d}:{minutes % 60:02d}:{secs:02d}"
 
 
+class ProgressLogger(Logger):
+    """rsl-rl-lib's Logger (the TensorBoard writer, episode statistics) with a
+    report of one line per iteration for people instead of its printed block.
+    It keeps each iteration's collection and learning seconds (for `skoop
+    bench train`); with `keep_writer` a later learn() reuses the open writer."""
+
+    def __init__(self, *args: Any, report: Callable[[dict], None], **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.report = report
+        self.phase_seconds: dict[str, list[float]] = {"collect": [], "learn": []}
+        self.keep_writer = False
+
+    def init_logging_writer(self) -> None:
+        if self.keep_writer and self.writer is not None:
+            return
+        with contextlib.redirect_stdout(io.StringIO()):  # it reports storing git diffs of whatever repo holds it
+            super().init_logging_writer()
+
+    def log(self, **kw: Any) -> None:
+        self.phase_seconds["collect"].append(kw["collect_time"])
+        self.phase_seconds["learn"].append(kw["learn_time"])
+        with contextlib.redirect_stdout(io.StringIO()):
+            super().log(**kw)
+        self.report(kw)
+
+
 class SkoopRunner(OnPolicyRunner):
     alg: SkoopPPO
+    logger: ProgressLogger
 
     def __init__(self, env: RslRlVecEnv, train_cfg: dict, log_dir: str | None, device: str, total_iterations: int):
         super().__init__(env, train_cfg, log_dir, device)
@@ -195,15 +223,18 @@ class SkoopRunner(OnPolicyRunner):
         self.total_iterations = total_iterations
         self.last_good: dict | None = None
         self.iteration_callbacks.append(SkoopRunner._remember_good_state)
-        self._log_rsl = self.logger.log
-        self.logger.log = self._log  # rsl-rl's writer for TensorBoard, our one-line progress for people
-        init_writer = self.logger.init_logging_writer
-
-        def quiet_init() -> None:  # rsl-rl reports storing git diffs of whatever repo holds it
-            with contextlib.redirect_stdout(io.StringIO()):
-                init_writer()
-
-        self.logger.init_logging_writer = quiet_init
+        # the logger OnPolicyRunner made, as its subclass (it holds no state yet)
+        self.logger = ProgressLogger(
+            log_dir=log_dir,
+            cfg=self.cfg,
+            env_cfg=self.env.cfg,
+            num_envs=self.env.num_envs,
+            is_distributed=self.is_distributed,
+            gpu_world_size=self.gpu_world_size,
+            gpu_global_rank=self.gpu_global_rank,
+            device=self.device,
+            report=self._report,
+        )
 
     # --- the Koopman warm-up: fill the replay before the first policy update
 
@@ -252,9 +283,7 @@ class SkoopRunner(OnPolicyRunner):
 
     # --- progress
 
-    def _log(self, **kw: Any) -> None:
-        with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints a block per iteration
-            self._log_rsl(**kw)
+    def _report(self, kw: dict) -> None:
         lg, it = self.logger, kw["it"]
         done = it + 1 - kw["start_it"]
         per_it = lg.tot_time / max(done, 1)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib
 import math
 import os
 import platform
@@ -32,14 +33,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         os.environ["RAYON_NUM_THREADS"] = str(args.threads)
     from skoop.bench import common
 
-    if args.suite == "native":
-        from skoop.bench import native as suite
-    elif args.suite == "nn":
-        from skoop.bench import nn as suite
-    elif args.suite == "env":
-        from skoop.bench import env as suite
-    else:
-        from skoop.bench import train as suite
+    suite = importlib.import_module(f"skoop.bench.{args.suite}")  # native, nn, env or train (argparse's choices)
     sizes = suite.Sizes.quick() if args.quick else suite.Sizes()
     for name in ("num_envs", "iterations", "device"):  # size options a suite may have
         value = getattr(args, name)

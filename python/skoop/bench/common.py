@@ -59,7 +59,8 @@ def paired_median_times(a: Callable[[], object], b: Callable[[], object], repeat
     """Median times of a and b, measured alternately so that load on a shared
     machine hits both alike."""
     a(), b()
-    ta, tb = [], []
+    ta: list[float] = []
+    tb: list[float] = []
     for _ in range(repeats):
         for fn, times in ((a, ta), (b, tb)):
             t0 = time.perf_counter()

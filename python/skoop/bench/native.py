@@ -143,6 +143,8 @@ def bench_mirror(s: Sizes, rng: np.random.Generator) -> Result:
     rows = s.num_envs * s.steps_per_iteration
     rep = stand_dance_reps(s.mirror_frames)[0].native(1)
     perm, sign = rep.perm, rep.signs
+    if perm is None or sign is None:
+        raise ValueError("the mirror benchmark needs a signed-permutation representation")
     dim = len(perm)
     x = rng.standard_normal((rows, dim), dtype=np.float32)
     out = np.empty_like(x)
@@ -221,13 +223,14 @@ def bench_analysis(s: Sizes, rng: np.random.Generator) -> list[Result]:
 def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
     """Every case; `threads` is applied by the CLI (RAYON_NUM_THREADS) before the pool starts."""
     rng = np.random.default_rng(seed)
-    results = []
-    for name, fn in [
+    results: list[Result] = []
+    cases: list[tuple[str, Callable[[Sizes, np.random.Generator], Result | list[Result]]]] = [
         ("sum tree", bench_sumtree),
         ("replay insert", bench_replay_insert),
         ("mirroring", bench_mirror),
         ("analysis", bench_analysis),
-    ]:
+    ]
+    for name, fn in cases:
         progress(f"[bench native] {name} ...")
         r = fn(sizes, rng)
         results.extend(r if isinstance(r, list) else [r])

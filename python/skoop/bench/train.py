@@ -62,8 +62,7 @@ def _runner(task: str, algo: str, num_envs: int, threads: int, overrides: list[s
     if threads:
         apply_overrides(cfg, [f"torch_threads={threads}"])
     runner = build(cfg, run_dir)
-    runner.real_save = runner.save
-    runner.save = lambda *args, **kw: None
+    runner.periodic_checkpoints = False
     runner.total_iterations = 10**6
     runner.warm_up()
     runner.learn(1)
@@ -124,7 +123,7 @@ def _checkpoint_seconds(runner, cfg, path: Path) -> float:
     """What the run's checkpoint (written every save_interval iterations, the
     Koopman replay in it unless koopman.save_replay=false) costs per iteration."""
     start = time.perf_counter()
-    runner.real_save(str(path))
+    runner.write_checkpoint(path)
     return (time.perf_counter() - start) / cfg.save_interval
 
 

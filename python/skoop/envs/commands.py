@@ -34,8 +34,8 @@ class CommandConfig:
 class HeadingCommands:
     def __init__(self, cfg: CommandConfig, num_envs: int, dt: float, rng: np.random.Generator):
         self.cfg, self.dt, self.rng = cfg, dt, rng
-        self.v_x_range = list(cfg.v_x)
-        self.v_y_range = list(cfg.v_y)
+        self.v_x_range: list[float] = list(cfg.v_x)
+        self.v_y_range: list[float] = list(cfg.v_y)
         self.values = np.zeros((num_envs, 3))  # v_x, v_y, heading target
         self.timer = np.zeros(num_envs)
 
@@ -46,10 +46,11 @@ class HeadingCommands:
             base = heading[ids] if at_reset else self.values[ids, 2]
             self.values[ids] = np.column_stack([np.full(k, vx), np.full(k, vy), wrap_to_pi(base + off)])
         else:
-            vx = np.round(self.rng.uniform(*self.v_x_range, k) / self.cfg.v_x_step) * self.cfg.v_x_step
-            vy = self.rng.uniform(*self.v_y_range, k)
-            off = self.rng.uniform(*self.cfg.heading_offset, k)
-            self.values[ids] = np.column_stack([vx, vy, wrap_to_pi(heading[ids] + off)])
+            (vx_lo, vx_hi), (vy_lo, vy_hi) = self.v_x_range, self.v_y_range
+            vx_drawn = np.round(self.rng.uniform(vx_lo, vx_hi, k) / self.cfg.v_x_step) * self.cfg.v_x_step
+            vy_drawn = self.rng.uniform(vy_lo, vy_hi, k)
+            off_drawn = self.rng.uniform(*self.cfg.heading_offset, k)
+            self.values[ids] = np.column_stack([vx_drawn, vy_drawn, wrap_to_pi(heading[ids] + off_drawn)])
         self.timer[ids] = 0.0
 
     def update(self, heading: np.ndarray) -> None:

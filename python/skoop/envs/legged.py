@@ -162,6 +162,7 @@ class LeggedConfig:
     history: int = 3
     control: ControlConfig = field(default_factory=ControlConfig)
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    rewards: PenaltyWeights = field(default_factory=PenaltyWeights)  # each task's extends it with its terms
     reward_curriculum: RewardCurriculumConfig = field(default_factory=RewardCurriculumConfig)
     allow_contact_steps: int = 30  # the first steps in which feet and rear calves may touch
     terminations: TerminationConfig = field(default_factory=TerminationConfig)

@@ -15,6 +15,7 @@ from skoop.envs.rotations import rotate, wrap_to_pi
 
 if TYPE_CHECKING:
     from skoop.envs.legged import LeggedTask
+    from skoop.envs.tasks.stand_dance import StandDance
 
 LIFT_LOW, LIFT_TARGET = 0.15, 0.42  # base height band of the bipedal stance (m above the rear feet)
 FOOT_OFFSETS = {"FL": 0.5, "FR": 0.0, "RL": 0.0, "RR": 0.5}  # gait phase per foot: rear legs 180 deg apart
@@ -67,12 +68,12 @@ def yaw_frame_velocity(t: LeggedTask) -> np.ndarray:
     return np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=1)
 
 
-def tracking_lin_vel(t: LeggedTask, lean: float) -> np.ndarray:
+def tracking_lin_vel(t: StandDance, lean: float) -> np.ndarray:
     err = t.commands.values[:, :2] - yaw_frame_velocity(t)
     return np.exp(-np.sum(err**2, axis=1) / 0.05) * stand_scale(t, lean)
 
 
-def tracking_ang_vel(t: LeggedTask, lean: float) -> np.ndarray:
+def tracking_ang_vel(t: StandDance, lean: float) -> np.ndarray:
     err = wrap_to_pi(t.commands.values[:, 2] - t.heading) / np.pi
     return np.exp(-(err**2) / 0.05) * stand_scale(t, lean)
 

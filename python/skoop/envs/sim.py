@@ -52,12 +52,13 @@ class BatchedSim:
         """Reset envs `ids` (sorted) to the given state (mocap poses kept), clearing their warm start."""
         if len(ids) == 0:
             return
-        mocap = None if self.mocap_pos is None else (self.mocap_pos[ids].copy(), self.mocap_quat[ids].copy())
+        pos, quat = self.mocap_pos, self.mocap_quat
+        mocap = None if pos is None or quat is None else (pos[ids].copy(), quat[ids].copy())
         self.batch.reset(ids=ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
         self.qpos[ids] = qpos
         self.qvel[ids] = qvel
-        if mocap is not None:
-            self.mocap_pos[ids], self.mocap_quat[ids] = mocap
+        if pos is not None and quat is not None and mocap is not None:
+            pos[ids], quat[ids] = mocap
         self.batch.forward(ids=ids)
 
     def step(self, controls: np.ndarray) -> None:

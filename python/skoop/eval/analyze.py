@@ -76,7 +76,7 @@ def analyze(
     if episodes < 1:
         raise ValueError(f"--episodes must be at least 1, got {episodes}")
     run = run or load_run(run_dir)
-    if run.koopman is None:
+    if run.koopman is None or run.normalizer is None:
         raise ValueError(f"{run.cfg.algo} has no Koopman model: analyze applies to the skoop-* variants")
     model, normalizer, horizon = run.koopman, run.normalizer, run.cfg.koopman.horizon
     spec = spectrum(model)

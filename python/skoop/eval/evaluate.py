@@ -17,8 +17,8 @@ Results go to RUN_DIR/eval/ (JSON, plots, the gait traces).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -54,9 +54,10 @@ class GaitRecorder:
 
     joint_index: dict[str, int]  # "RL_thigh" -> column of task.joint_pos
     steps: int
-    traces: np.ndarray | None = None  # (envs, steps, joints), NaN where not reached
-    filled: np.ndarray | None = None  # states recorded per env
-    first: np.ndarray | None = None  # whether the env is still in its first episode
+    # sized at the first call: (envs, steps, joints), NaN where not reached
+    traces: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    filled: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # states recorded per env
+    first: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # still in its first episode
 
     @classmethod
     def for_robot(cls, robot: RobotSpec, steps: int) -> GaitRecorder:
@@ -65,7 +66,7 @@ class GaitRecorder:
 
     def __call__(self, task: LeggedTask, actions: np.ndarray) -> None:
         n = task.num_envs
-        if self.traces is None:
+        if len(self.traces) != n:
             self.traces = np.full((n, self.steps, len(self.joint_index)), np.nan)
             self.filled = np.zeros(n, dtype=np.int64)
             self.first = np.ones(n, dtype=bool)
@@ -76,7 +77,7 @@ class GaitRecorder:
         self.filled[idx] = step[idx] + 1
 
     def complete(self) -> np.ndarray:
-        return np.flatnonzero(self.filled >= self.steps) if self.filled is not None else np.zeros(0, dtype=np.int64)
+        return np.flatnonzero(self.filled >= self.steps)
 
     def metrics(self, lag: int, window: tuple[int, int]) -> dict:
         """Gait metrics per joint kind, averaged over the envs whose first
@@ -101,7 +102,7 @@ class GaitRecorder:
 def summarize(task: LeggedTask, outcomes: dict[str, np.ndarray]) -> dict:
     """Per-side numbers from the episodes' outcomes."""
     n = len(outcomes["length"])
-    out = {
+    out: dict = {
         "episodes": n,
         "mean_return": float(np.mean(outcomes["return"])),
         "std_return": float(np.std(outcomes["return"])),
@@ -148,7 +149,7 @@ def evaluate(
     episodes: int = 64,
     num_envs: int = 32,
     seed: int = 0,
-    overrides: list[str] = (),
+    overrides: Sequence[str] = (),
     progress: Callable[[str], None] | None = print,
     run: LoadedRun | None = None,
     gait_window: tuple[int, int] | None = None,

@@ -72,7 +72,8 @@ def write_video(frames: list, path: Path, fps: float) -> Path:
 
         with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=8) as writer:
             for f in frames:
-                writer.append_data(f)
+                # imageio's annotations give the v2 writer its base class, which lacks append_data
+                writer.append_data(f)  # type: ignore[attr-defined]
     else:
         raise ValueError(f"--video must end in .mp4 or .gif, got {path.name}")
     return path
@@ -141,7 +142,7 @@ def _render(run, side: str, seconds: float, width: int, height: int, seed: int) 
         for _ in range(int(round(seconds / task.dt))):
             obs, *_ = task.step(run.policy(obs))
             data.qpos[:], data.qvel[:] = task.sim.qpos[0], task.sim.qvel[0]
-            if model.nmocap:
+            if task.sim.mocap_pos is not None and task.sim.mocap_quat is not None:
                 data.mocap_pos[:], data.mocap_quat[:] = task.sim.mocap_pos[0], task.sim.mocap_quat[0]
             mujoco.mj_forward(model, data)
             camera.lookat[:] = np.array([data.qpos[0] + 0.3, data.qpos[1], 0.4])

@@ -14,7 +14,7 @@ import dataclasses
 import json
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -97,7 +97,7 @@ def load_run(run_dir: Path | str, checkpoint: Path | None = None) -> LoadedRun:
 
 
 def eval_env_config(
-    cfg: TrainConfig, num_envs: int, seed: int, mirrored: bool = False, ood: bool = False, overrides: list[str] = ()
+    cfg: TrainConfig, num_envs: int, seed: int, mirrored: bool = False, ood: bool = False, overrides: Sequence[str] = ()
 ) -> LeggedConfig:
     """The run's environment in evaluation mode; `mirrored` gives the mirrored
     task (left door, mirrored commands); `overrides` are env.* key=value settings."""

@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +30,13 @@ class Job:
     process: subprocess.Popen | None = None
     returncode: int | None = None
     start_iterations: int = 0  # checkpointed when it was started
+
+    @property
+    def started(self) -> subprocess.Popen:
+        """Its process, once started."""
+        if self.process is None:
+            raise RuntimeError(f"{self.algo} seed {self.seed} has not been started")
+        return self.process
 
 
 def _check_existing(job: Job, task: str) -> None:
@@ -66,7 +74,7 @@ def sweep(
     iterations: int,
     num_envs: int | None = None,
     jobs: int = 0,
-    overrides: list[str] = (),
+    overrides: Sequence[str] = (),
     poll_s: float = 0.5,
 ) -> int:
     """Run every (algo, seed) to `iterations`; returns 0 if all finished."""
@@ -93,7 +101,9 @@ def sweep(
                 print(f"[sweep] {algo} seed {seed}: finished already ({job.run_dir})", flush=True)
             else:
                 todo.append(job)
-    total, running, finished = len(todo), [], []
+    running: list[Job] = []
+    finished: list[Job] = []
+    total = len(todo)
     print(f"[sweep] {task}: {total} run(s) to do, {parallel} at a time, in {out}", flush=True)
     start = time.monotonic()
     try:
@@ -117,8 +127,8 @@ def sweep(
                 verb = "resuming" if "--resume" in cmd else "starting"
                 print(f"[sweep] {verb} {job.algo} seed {job.seed} (log: {job.run_dir / 'train.log'})", flush=True)
             for job in list(running):
-                if job.process.poll() is not None:
-                    job.returncode = job.process.returncode
+                if job.started.poll() is not None:
+                    job.returncode = job.started.returncode
                     running.remove(job)
                     finished.append(job)
                     state = (
@@ -136,13 +146,13 @@ def sweep(
         # the trainers checkpoint on SIGTERM as on Ctrl-C (SIGINT may be ignored
         # in background jobs); the same command resumes them
         for job in running:
-            job.process.send_signal(signal.SIGTERM)
+            job.started.send_signal(signal.SIGTERM)
         saved = 0
         for job in running:
             try:
-                job.process.wait(timeout=STOP_TIMEOUT_S)
+                job.started.wait(timeout=STOP_TIMEOUT_S)
             except subprocess.TimeoutExpired:
-                job.process.kill()
+                job.started.kill()
                 print(
                     f"[sweep] {job.algo} seed {job.seed} did not stop within {STOP_TIMEOUT_S} s: killed",
                     file=sys.stderr,

@@ -9,6 +9,7 @@ the invariant-mode ablation works.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,13 +75,14 @@ def prediction_errors(
     z = model.encode(normalizer(raw))
     decoded = lambda latent: normalizer.denormalize(model.decode(latent))  # noqa: E731
     recon = (decoded(z) - raw).square().mean().item()
-    if transition is None:
-        step = model.step
-    else:
+    step: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] = model.step
+    if transition is not None:
         a = torch.as_tensor(transition, dtype=p.dtype, device=p.device)
 
-        def step(zk: torch.Tensor, uk: torch.Tensor) -> torch.Tensor:
+        def with_transition(zk: torch.Tensor, uk: torch.Tensor) -> torch.Tensor:
             return zk @ a.T + model.control(uk)
+
+        step = with_transition
 
     latent = (step(z[:, 0], u[:, 0]) - z[:, 1]).square().mean().item()
     rolled = [z[:, 0]]

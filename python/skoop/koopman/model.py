@@ -78,7 +78,11 @@ class KoopmanModel(nn.Module):
 
 
 def _weight(layer: nn.Module) -> torch.Tensor:
-    return layer.build()[0] if isinstance(layer, EquivariantLinear) else layer.weight
+    if isinstance(layer, EquivariantLinear):
+        return layer.build()[0]
+    if isinstance(layer, nn.Linear):
+        return layer.weight
+    raise TypeError(f"no weight matrix in a {type(layer).__name__}")
 
 
 def latent_dim(cfg: KoopmanConfig, state_dim: int) -> int:

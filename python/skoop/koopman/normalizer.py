@@ -22,6 +22,11 @@ from skoop.symmetry import Rep, SymmetryError
 
 
 class RunningNormalizer(nn.Module):
+    count: torch.Tensor  # buffers (register_buffer), declared for the type checker
+    mean: torch.Tensor
+    m2: torch.Tensor
+    group_matrices: torch.Tensor
+
     def __init__(self, dim: int, symmetry: Rep | None = None, eps: float = 1e-8):
         super().__init__()
         if symmetry is not None:

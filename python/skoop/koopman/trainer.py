@@ -50,6 +50,7 @@ class KoopmanTrainer:
                 "give it for a trainer of your own"
             )
         self.cfg = cfg
+        self.beta_anneal_iterations: int = cfg.beta_anneal_iterations
         self.device = torch.device(device)
         if self.device.type == "cuda" and self.device.index is None:
             # explicit: "cuda" means the calling thread's current device, and the
@@ -100,7 +101,7 @@ class KoopmanTrainer:
 
     def beta(self, iteration: int) -> float:
         """Importance-sampling exponent, linear from beta_start to beta_end."""
-        frac = min(max(iteration, 0) / self.cfg.beta_anneal_iterations, 1.0)
+        frac = min(max(iteration, 0) / self.beta_anneal_iterations, 1.0)
         return self.cfg.beta_start + frac * (self.cfg.beta_end - self.cfg.beta_start)
 
     def _tensor(self, x: np.ndarray) -> torch.Tensor:

@@ -32,7 +32,10 @@ def std_orbits(rep: Rep) -> list[int]:
         return i
 
     for e in rep.group.elements:
-        for i, j in enumerate(rep.native(e).perm):
+        perm = rep.native(e).perm
+        if perm is None:
+            raise SymmetryError(f"{rep.name!r}: tied std needs a signed-permutation representation")
+        for i, j in enumerate(perm):
             parent[root(int(i))] = root(int(j))
     ids: dict[int, int] = {}
     return [ids.setdefault(root(i), len(ids)) for i in range(rep.dim)]

@@ -108,6 +108,7 @@ class _RepAction(nn.Module):
 
 
 class EquivariantLinear(nn.Module):
+    q_bias: torch.Tensor  # a buffer (register_buffer), declared for the type checker
     """y = W x + b with W rho_in(g) = rho_out(g) W and b invariant."""
 
     def __init__(self, in_rep: Rep, out_rep: Rep, bias: bool = True):
@@ -208,10 +209,12 @@ class EquivariantLinear(nn.Module):
         if self.mode == "into_regular":
             # Reynolds average: W_e = mean_g W_g rho_in(g)
             c = self.free.shape[0]
-            self.free.copy_(sum(self.in_action.right(g, w[g * c : (g + 1) * c]) for g in range(order)) / order)
+            terms = (self.in_action.right(g, w[g * c : (g + 1) * c]) for g in range(order))
+            self.free.copy_(sum(terms, torch.zeros_like(self.free)) / order)
         elif self.mode == "from_regular":
             c = self.free.shape[1]
-            self.free.copy_(sum(self.out_action.left(g, w[:, g * c : (g + 1) * c]) for g in range(order)) / order)
+            terms = (self.out_action.left(g, w[:, g * c : (g + 1) * c]) for g in range(order))
+            self.free.copy_(sum(terms, torch.zeros_like(self.free)) / order)
         else:
             for s, blk in zip(self._block_irreps, self.blocks, strict=True):
                 q_out, q_in = getattr(self, f"q_out_{s}").to(w.dtype), getattr(self, f"q_in_{s}").to(w.dtype)

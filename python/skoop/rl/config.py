@@ -282,7 +282,7 @@ def to_dict(cfg: Any) -> Any:
 
 
 def _from_dict(tp: Any, data: Any) -> Any:
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         hints = typing.get_type_hints(tp)
         known = {f.name for f in dataclasses.fields(tp) if f.init}
         unknown = set(data) - known

@@ -18,13 +18,13 @@ import torch
 from rsl_rl.models import MLPModel
 from rsl_rl.utils import resolve_class
 
-from skoop.envs import make_task
+from skoop.envs import LeggedTask, make_task
 from skoop.nn import export_plain
 from skoop.rl.runner import checkpoint_fits, read_checkpoint, refuse_non_finite, rsl_rl_config
 from skoop.rl.train import latest_checkpoint, load_config
 
 
-def load_actor(run_dir: Path, checkpoint: Path | None = None) -> tuple[MLPModel, object, dict]:
+def load_actor(run_dir: Path, checkpoint: Path | None = None) -> tuple[MLPModel, LeggedTask, dict]:
     """The run's actor with its trained weights, a one-env task for shapes, and the config."""
     cfg = load_config(run_dir)
     env_cfg = dataclasses.replace(cfg.env, num_envs=1)

@@ -70,6 +70,7 @@ class KoopmanCritic(MLPModel):
         return super().forward(obs, masks=masks, hidden_state=hidden_state, stochastic_output=stochastic_output)
 
     def latent(self, obs: TensorDict) -> torch.Tensor:
+        assert self.koopman is not None  # forward() checked
         return self.koopman.latent(obs[STATE], obs[ACTION] if self.predict else None)
 
 
@@ -77,6 +78,7 @@ class SkoopPPO(PPO):
     """PPO plus an online Koopman autoencoder whose latent feeds the critic."""
 
     koopman: KoopmanTrainer | None
+    _episode_starts: torch.Tensor  # per env: does its next transition start an episode (for the replay)
     mid_update: bool = False  # inside update(): an interrupt now leaves part of its minibatches applied
     # the normaliser's staged states as the update began (the rollout's), for
     # the checkpoint of an interrupted update, which holds the statistics of
@@ -108,9 +110,12 @@ class SkoopPPO(PPO):
             obs = obs.clone()
             obs[LATENT] = torch.zeros(env.num_envs, trainer.latent_dim, device=obs.device)
             obs[ACTION] = torch.zeros(env.num_envs, env.num_actions, device=obs.device)
-            if kspec.get("critic_base_rep") is not None:
+            base_rep, latent_rep = kspec.get("critic_base_rep"), trainer.latent_rep
+            if base_rep is not None:
+                if latent_rep is None:
+                    raise TypeError("a symmetric critic needs an equivariant Koopman model (koopman.kind=ecdae)")
                 network = dict(cfg["critic"]["network_cfg"])
-                network["in_rep"] = Rep.direct_sum([kspec["critic_base_rep"], trainer.latent_rep], "critic input")
+                network["in_rep"] = Rep.direct_sum([base_rep, latent_rep], "critic input")
                 cfg["critic"] = {**cfg["critic"], "network_cfg": network}
         alg = super().construct_algorithm(obs, env, cfg, device)
         alg.koopman = trainer
@@ -198,11 +203,13 @@ class SkoopPPO(PPO):
     def _update_with_koopman(self) -> tuple[dict[str, float], dict[str, float], dict[str, float]]:
         # PPO reads the latents stored at rollout; the rollout's states join
         # the statistics now, for the Koopman minibatches and the next rollout
-        self.koopman.commit_statistics()
+        koopman = self.koopman
+        assert koopman is not None  # update() calls this with a Koopman model only
+        koopman.commit_statistics()
         job = None
         try:
-            if self.koopman.ready and self.koopman.cfg.background_update:
-                job = self._koopman_worker().submit(self.koopman.update, self.iteration)
+            if koopman.ready and koopman.cfg.background_update:
+                job = self._koopman_worker().submit(koopman.update, self.iteration)
             self.critic.stored_latent_is_current = True
             loss_dict, stats_dict = super().update()
         finally:
@@ -211,8 +218,8 @@ class SkoopPPO(PPO):
                 _join(job)  # even on Ctrl-C: a checkpoint must not catch the Koopman model mid-step
         if job is not None:
             koopman_losses = job.result()  # re-raises what the Koopman update raised
-        elif self.koopman.ready:
-            koopman_losses = self.koopman.update(self.iteration)
+        elif koopman.ready:
+            koopman_losses = koopman.update(self.iteration)
         else:
             koopman_losses = {}
         return loss_dict, stats_dict, koopman_losses

@@ -32,7 +32,7 @@ CHECKPOINT_FORMAT = 1
 def rsl_rl_config(cfg: TrainConfig, task: LeggedTask) -> dict:
     """The rsl-rl-lib train_cfg of a variant: class_name hooks, obs_groups, PPO settings."""
     v, p, m = cfg.variant, cfg.ppo, cfg.model
-    reps = task.representations(C2) if v.symmetric else None
+    reps: dict[str, Rep] = task.representations(C2) if v.symmetric else {}
     actor: dict[str, Any] = {
         "class_name": "rsl_rl.models:MLPModel",
         "hidden_dims": list(m.hidden_dims),
@@ -333,8 +333,16 @@ class SkoopRunner(OnPolicyRunner):
         """The generator of the run's own GPU (not every visible one: a resume may see fewer)."""
         return torch.cuda.get_rng_state(self._cuda_device()) if self._uses_cuda() else None
 
+    #: whether rsl-rl-lib's learn() writes its checkpoints (`skoop bench train` times them apart)
+    periodic_checkpoints: bool = True
+
     def save(self, path: str, infos: dict | None = None) -> None:
-        self._save_as_latest(self.checkpoint(), Path(path))
+        if self.periodic_checkpoints:
+            self.write_checkpoint(Path(path))
+
+    def write_checkpoint(self, path: Path) -> None:
+        """This iteration's checkpoint, then latest.pt naming it."""
+        self._save_as_latest(self.checkpoint(), path)
 
     @staticmethod
     def _save_as_latest(state: dict, path: Path) -> None:
@@ -383,10 +391,10 @@ class SkoopRunner(OnPolicyRunner):
         a divergence) goes in, with the Koopman replay as it is now and the
         interrupted rollout's states staged for the normaliser."""
         if not self.alg.mid_update or self.last_good is None:
-            self.save(str(path))
+            self.write_checkpoint(path)
             return
         alg = dict(self.last_good["alg"])
-        if alg.get("koopman") is not None:
+        if alg.get("koopman") is not None and self.alg.koopman is not None:
             koopman = dict(alg["koopman"])
             if self.alg.koopman.cfg.save_replay:
                 koopman["replay"] = self.alg.koopman.replay.state_dict()

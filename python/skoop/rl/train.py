@@ -34,7 +34,7 @@ EXIT_INTERRUPTED, EXIT_DIVERGED = 130, 3
 
 
 def _versions() -> dict:
-    out = {"python": platform.python_version(), "platform": platform.platform()}
+    out: dict[str, str | bool | None] = {"python": platform.python_version(), "platform": platform.platform()}
     for dist in ("skoop", "torch", "mujoco", "rsl-rl-lib", "numpy"):
         try:
             out[dist] = version(dist)
@@ -232,13 +232,16 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
     cfg.run_dir = str(run_dir)
     cfg.sync_env()
     # the configuration that runs, also after a resume changed --iterations, --device or settings
-    atomic_write(run_dir / "config.yaml", lambda f: f.write(yaml.safe_dump(to_dict(cfg), sort_keys=False).encode()))
+    config_text = yaml.safe_dump(to_dict(cfg), sort_keys=False).encode()
+    atomic_write(run_dir / "config.yaml", lambda f: _write(f, config_text))
     if resume is None:
-        atomic_write(run_dir / "versions.json", lambda f: f.write(json.dumps(_versions(), indent=2).encode()))
+        versions_text = json.dumps(_versions(), indent=2).encode()
+        atomic_write(run_dir / "versions.json", lambda f: _write(f, versions_text))
     runner = build(cfg, run_dir)
     if resume is not None:
         ckpt = latest_checkpoint(run_dir)
         runner.load(str(ckpt))
+        assert previous is not None  # read above for a resume
         runner.apply_learning_rates(cfg, restart_adaptive=previous.ppo.learning_rate != cfg.ppo.learning_rate)
         print(
             f"[skoop] resumed {run_dir} from {ckpt.name} (iteration {runner.current_learning_iteration + 1} done)",
@@ -278,3 +281,7 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
         return EXIT_DIVERGED
     print(f"[skoop] done: {run_dir}", flush=True)
     return 0
+
+
+def _write(f, data: bytes) -> None:
+    f.write(data)

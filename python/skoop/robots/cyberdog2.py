@@ -89,7 +89,7 @@ def _vec(*xs: float) -> str:
 
 # trunk plus the four abduction rotors at the hip joints (symmetric: COM at the origin)
 M_BASE = M_TRUNK + 4 * M_ROTOR
-I_BASE = box_inertia(M_TRUNK, *TRUNK_INERTIA_BOX)
+I_BASE: tuple[float, ...] = box_inertia(M_TRUNK, *TRUNK_INERTIA_BOX)
 for _sx in (1, -1):
     for _sy in (1, -1):
         I_BASE = add_inertia(

@@ -3,9 +3,19 @@ published masses and sizes (MuJoCo's diaginertia)."""
 
 from __future__ import annotations
 
+from typing import overload
 
-def box_inertia(m: float, a: float, b: float, c: float) -> tuple[float, float, float]:
-    """Uniform solid box of full sizes a, b, c: diagonal inertia at its centre."""
+import numpy as np
+
+
+@overload
+def box_inertia(m: float, a: float, b: float, c: float) -> tuple[float, float, float]: ...
+@overload
+def box_inertia(m: np.ndarray, a: float, b: float, c: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+
+
+def box_inertia(m, a, b, c):
+    """Uniform solid box of full sizes a, b, c: diagonal inertia at its centre (m may be per env)."""
     return (m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12)
 
 

@@ -176,7 +176,7 @@ class JointSymmetry:
     def from_names(
         cls,
         joint_names: Sequence[str],
-        negated: Mapping[str, Sequence[str]] = (("sagittal", ("hip",)), ("transversal", ("thigh", "calf"))),
+        negated: Mapping[str, Sequence[str]] | None = None,
     ) -> JointSymmetry:
         """Derive the reflections from joint names "<leg>_<joint>" (e.g. "FL_hip").
 
@@ -186,7 +186,8 @@ class JointSymmetry:
         hip abduction joints, the transversal one the thigh and calf pitch.
         """
         names = tuple(joint_names)
-        negated = dict(negated)
+        if negated is None:
+            negated = {"sagittal": ("hip",), "transversal": ("thigh", "calf")}
         actions = {}
         for gen, neg in negated.items():
             perm, signs = [], []
@@ -281,7 +282,8 @@ class ObservationLayout:
         """The representation of this observation, from its fields' kinds."""
         actions = {}
         for gen in group.generators:
-            perm, signs = [], []
+            perm: list[int] = []
+            signs: list[float] = []
             for f, off in zip(self.fields, self.offsets, strict=False):
                 try:
                     p, s = f.kind.action(gen)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from skoop import _native
 from skoop.symmetry.group import ReflectionGroup, SymmetryError
@@ -77,12 +78,12 @@ class Rep:
 
     @classmethod
     def signed_perm(
-        cls, group: ReflectionGroup, actions: Mapping[str, tuple[Sequence[int], Sequence[float]]], name: str = ""
+        cls, group: ReflectionGroup, actions: Mapping[str, tuple[ArrayLike, ArrayLike]], name: str = ""
     ) -> Rep:
         """From (perm, signs) per generator, meaning (rho x)_i = signs[i] * x[perm[i]]."""
         mats = {}
-        for g, (perm, signs) in actions.items():
-            perm, signs = np.asarray(perm), np.asarray(signs, dtype=np.float64)
+        for g, (perm_like, signs_like) in actions.items():
+            perm, signs = np.asarray(perm_like), np.asarray(signs_like, dtype=np.float64)
             d = len(perm)
             if sorted(perm.tolist()) != list(range(d)) or signs.shape != (d,):
                 raise SymmetryError(f"{name!r}: the action of {g!r} is not a signed permutation of {d} coordinates")
@@ -180,7 +181,9 @@ class Rep:
         g = self.group
         columns, dims = [], []
         for s in g.irreps:
-            proj = sum(g.character(s, e) * self.matrix(e) for e in g.elements) / g.order
+            proj = (
+                sum((g.character(s, e) * self.matrix(e) for e in g.elements), np.zeros((self.dim, self.dim))) / g.order
+            )
             block: list[np.ndarray] = []
             for j in range(self.dim):
                 if len(block) == self.multiplicities[s]:

@@ -219,8 +219,10 @@ class PushDoor(LeggedTask):
         self.door_normal[ids] = np.column_stack([normal, np.zeros(k)])
 
     def _place_door(self, ids: np.ndarray) -> None:
-        self.sim.mocap_pos[ids, 0] = self.door_root[ids]
-        self.sim.mocap_quat[ids, 0] = np.where(self.side_left[ids, None], FRAME_QUAT["left"], FRAME_QUAT["right"])
+        mocap_pos, mocap_quat = self.sim.mocap_pos, self.sim.mocap_quat
+        assert mocap_pos is not None and mocap_quat is not None  # the door frame is a mocap body
+        mocap_pos[ids, 0] = self.door_root[ids]
+        mocap_quat[ids, 0] = np.where(self.side_left[ids, None], FRAME_QUAT["left"], FRAME_QUAT["right"])
 
     def reset_task(self, ids: np.ndarray) -> None:
         self.gait_index[ids] = self.rng.uniform(0.0, 1.0, len(ids))  # the phase is re-drawn each episode
@@ -256,20 +258,23 @@ class PushDoor(LeggedTask):
             ObsTerm(Field("projected_forward", Polar()), lambda t: t.projected_forward, noise=0.05),
             ObsTerm(Field("joint_pos", joints), lambda t: t.joint_pos - t.default_q, noise=0.01),
             ObsTerm(Field("last_action", joints), lambda t: t.actions),
-            ObsTerm(Field("phase", swap), lambda t: t.phase_pair()),
+            ObsTerm(Field("phase", swap), lambda _: self.phase_pair()),
             ObsTerm(Field("base_position", Polar()), lambda t: t.base_pos, noise=0.05),
-            ObsTerm(Field("door_corner", Polar()), lambda t: t.door_corner),
-            ObsTerm(Field("door_normal", Polar()), lambda t: t.door_normal),
+            ObsTerm(Field("door_corner", Polar()), lambda _: self.door_corner),
+            ObsTerm(Field("door_normal", Polar()), lambda _: self.door_normal),
             ObsTerm(
-                Field("door_side", Named(("right", "left"))), lambda t: np.column_stack([~t.side_left, t.side_left])
+                Field("door_side", Named(("right", "left"))),
+                lambda _: np.column_stack([~self.side_left, self.side_left]),
             ),
         )
 
     def privileged_terms(self) -> tuple[ObsTerm, ...]:
         d = self.cfg.door
         return self.shared_privileged_terms(PENALISED) + (
-            ObsTerm(Field("hinge_friction", Invariant()), lambda t: t.normalized(t.hinge_friction, d.hinge_friction)),
-            ObsTerm(Field("hinge_velocity", Invariant()), lambda t: t.hinge_velocity),
+            ObsTerm(
+                Field("hinge_friction", Invariant()), lambda _: self.normalized(self.hinge_friction, d.hinge_friction)
+            ),
+            ObsTerm(Field("hinge_velocity", Invariant()), lambda _: self.hinge_velocity),
         )
 
     # --- rewards and terminations

@@ -80,7 +80,8 @@ class StandDance(LeggedTask):
             ObsTerm(Field("projected_gravity", Polar()), lambda t: t.projected_gravity, noise=0.05),
             ObsTerm(Field("projected_forward", Polar()), lambda t: t.projected_forward, noise=0.05),
             ObsTerm(
-                Field("commands", VelocityCommand(), (2.0, 2.0, 0.25)), lambda t: t.commands.as_observation(t.heading)
+                Field("commands", VelocityCommand(), (2.0, 2.0, 0.25)),
+                lambda _: self.commands.as_observation(self.heading),
             ),
             ObsTerm(Field("joint_pos", joints), lambda t: t.joint_pos - t.default_q, noise=0.01),
             ObsTerm(Field("joint_vel", joints, self.cfg.joint_vel_scale), lambda t: t.joint_vel),

@@ -94,9 +94,11 @@ class WalkSlope(StandDance):
         pos = top - RAMP_THICKNESS / 2 * normal
         flat = self.slope[ids] == 0
         pos[flat] = [0.0, 0.0, -10.0]  # flat terrain: the ramp is out of the way
-        self.sim.mocap_pos[ids] = pos[:, None, :]
+        mocap_pos, mocap_quat = self.sim.mocap_pos, self.sim.mocap_quat
+        assert mocap_pos is not None and mocap_quat is not None  # the ramp is a mocap body
+        mocap_pos[ids] = pos[:, None, :]
         # a rotation of -theta about y lifts the box's +x end
-        self.sim.mocap_quat[ids] = np.stack(
+        mocap_quat[ids] = np.stack(
             [np.cos(-theta / 2), np.zeros_like(theta), np.sin(-theta / 2), np.zeros_like(theta)], axis=1
         )[:, None, :]
 

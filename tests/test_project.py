@@ -113,6 +113,12 @@ def test_sources_pass_ruff_lint_and_format():
         assert done.returncode == 0, f"ruff {' '.join(args)} found problems:\n{done.stdout}{done.stderr}"
 
 
+def test_the_package_type_checks():
+    """mypy with pyproject.toml's [tool.mypy] settings (mypy comes with the test extra)."""
+    done = subprocess.run([sys.executable, "-m", "mypy"], cwd=ROOT, capture_output=True, text=True)
+    assert done.returncode == 0, f"mypy found problems:\n{done.stdout}{done.stderr}"
+
+
 def runtime_imports(path: Path) -> set[str]:
     """skoop modules a source file imports when it runs (anywhere in it, functions
     included), leaving out `if TYPE_CHECKING:` blocks."""

@@ -865,7 +865,7 @@ class LeggedTask:
         qvel[:, :3] = qvel[:, :3] * np.array([1.0, -1.0, 1.0])
         qvel[:, 3:6] = qvel[:, 3:6] * np.array([-1.0, 1.0, -1.0])  # axial, in the body frame
         qvel[:, 6 : 6 + nj] = qvel[:, 6 : 6 + nj][:, jp] * js
-        self.mirror_extra_state(qpos, qvel)
+        # the rest of qpos and qvel (a door's hinge) is its own mirror in every task here
         return qpos, qvel
 
     # ------------------------------------------------------------------ checkpoints
@@ -887,10 +887,6 @@ class LeggedTask:
     def mirror_world_points(self, p: np.ndarray) -> np.ndarray:
         """World points mirrored through the env's x-z plane (y -> -y about the origin)."""
         return p * np.array([1.0, -1.0, 1.0])
-
-    def mirror_extra_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        """Mirror, in place, the state of task objects beyond the robot (none
-        by default; a door's hinge angle is its own mirror)."""
 
 
 def add_floor(spec: mujoco.MjSpec, friction: float = 1.0) -> None:

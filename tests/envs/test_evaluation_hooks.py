@@ -11,7 +11,7 @@ import pytest
 
 from skoop.envs import make_task, task_config
 from skoop.envs.commands import CommandConfig, HeadingCommands
-from skoop.envs.legged import PhysicsConfig
+from skoop.envs.config import PhysicsConfig
 
 
 def small(name, **kw):

@@ -6,7 +6,8 @@
 
 from __future__ import annotations
 
-from skoop.envs.legged import LeggedConfig, LeggedTask
+from skoop.envs.config import LeggedConfig
+from skoop.envs.legged import LeggedTask
 from skoop.envs.tasks.push_door import PushDoor, PushDoorConfig
 from skoop.envs.tasks.stand_dance import StandDance, StandDanceConfig
 from skoop.envs.tasks.walk_slope import WalkSlope, WalkSlopeConfig

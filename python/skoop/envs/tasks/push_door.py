@@ -18,7 +18,8 @@ import numpy as np
 
 from skoop.envs import rewards as R
 from skoop.envs import terminations as T
-from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm, PenaltyWeights, RewardCurriculumConfig, add_floor
+from skoop.envs.config import LeggedConfig, PenaltyWeights, RewardCurriculumConfig
+from skoop.envs.legged import LeggedTask, ObsTerm, add_floor
 from skoop.robots.inertia import box_inertia
 from skoop.symmetry import Custom, Field, Invariant, Joints, Named, Polar
 

@@ -12,7 +12,8 @@ from skoop.envs import rewards as R
 from skoop.envs import rotations as rot
 from skoop.envs import terminations as T
 from skoop.envs.commands import CommandConfig, HeadingCommands
-from skoop.envs.legged import LeggedConfig, LeggedTask, ObsTerm, PenaltyWeights
+from skoop.envs.config import LeggedConfig, PenaltyWeights
+from skoop.envs.legged import LeggedTask, ObsTerm
 from skoop.symmetry import Field, Joints, Named, Polar, VelocityCommand
 
 #: bodies whose contacts the critic sees and the collision term counts

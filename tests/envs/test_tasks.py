@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from skoop.envs import TASKS, RslRlVecEnv, make_task, task_config
+from skoop.robots import get_robot
 
 ALL = sorted(TASKS)
 
@@ -254,3 +255,24 @@ def test_link_mass_ranges_come_from_the_config():
     assert np.all(task.link_mass_offset[:, kinds == "foot"] == 0.0)
     calves = task.link_mass_offset[:, kinds == "calf"]
     assert np.all(np.abs(calves) <= 0.05) and calves.std() > 0  # the default range, still drawn
+
+
+def test_a_task_s_reward_terms_and_its_reward_settings_must_match():
+    """Each weight of cfg.rewards has one term labelled by its field: a missing,
+    extra or repeated term is an error naming it, not a silently unused weight."""
+    from skoop.envs.rewards import RewardTerm
+    from skoop.envs.tasks.stand_dance import StandDance
+
+    def task_with(edit):
+        class Edited(StandDance):
+            def reward_terms(self):
+                return edit(super().reward_terms())
+
+        return Edited(small("stand-dance"), get_robot("cyberdog2"))
+
+    with pytest.raises(ValueError, match=r"settings \['upright'\] have no term"):
+        task_with(lambda terms: tuple(t for t in terms if t.name != "upright"))
+    with pytest.raises(ValueError, match=r"terms \['bonus'\] no setting"):
+        task_with(lambda terms: (*terms, RewardTerm("bonus", 1.0, lambda: np.zeros(8))))
+    with pytest.raises(ValueError, match=r"terms \['tracking_lin_vel'\] repeated"):
+        task_with(lambda terms: (*terms, terms[0]))

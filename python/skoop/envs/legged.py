@@ -12,8 +12,9 @@ everything else happens here, vectorised over all envs. The settings are in
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -25,6 +26,9 @@ from skoop.envs.config import (
 from skoop.envs.sim import BatchedSim
 from skoop.robots import RobotSpec
 from skoop.symmetry import C2, Axial, Field, Invariant, Joints, Named, ObservationLayout, Polar, Rep
+
+if TYPE_CHECKING:
+    from skoop.envs.rewards import RewardTerm
 
 
 @dataclass(frozen=True)
@@ -98,8 +102,8 @@ class LeggedTask:
     def privileged_terms(self) -> tuple[ObsTerm, ...]:
         raise NotImplementedError
 
-    def reward_terms(self) -> Mapping[str, Callable[[], np.ndarray]]:
-        """Reward functions by name; their weights are the fields of cfg.rewards."""
+    def reward_terms(self) -> tuple[RewardTerm, ...]:
+        """The task's reward terms, each with its weight from cfg.rewards."""
         raise NotImplementedError
 
     def shared_privileged_terms(self, contact_bodies: tuple[str, ...]) -> tuple[ObsTerm, ...]:
@@ -215,14 +219,20 @@ class LeggedTask:
         self._frame_scales = self.frame_layout.scales()
         self._frame_noise = np.concatenate([np.full(t.field.kind.dim, t.noise) for t in self._frame_terms])
         self._privileged_scales = self.privileged_layout.scales()
-        self._rewards = self.reward_terms()
-        weights = {f.name: getattr(self.cfg.rewards, f.name) for f in fields(self.cfg.rewards)}
-        if set(weights) != set(self._rewards):
+        declared = self.reward_terms()
+        terms = {t.name: t for t in declared}
+        # a guard on the declaration: one term per weight of cfg.rewards, labelled by its field
+        settings = [f.name for f in fields(self.cfg.rewards)]
+        repeated = sorted({t.name for t in declared if [d.name for d in declared].count(t.name) > 1})
+        if repeated or set(terms) != set(settings):
             raise ValueError(
-                f"{type(self).__name__}: reward weights {sorted(set(weights) - set(self._rewards))} have no term,"
-                f" terms {sorted(set(self._rewards) - set(weights))} have no weight"
+                f"{type(self).__name__}: reward settings {sorted(set(settings) - set(terms))} have no term,"
+                f" terms {sorted(set(terms) - set(settings))} no setting, terms {repeated} repeated"
             )
-        self.reward_weights = {k: w * self.dt for k, w in weights.items() if w != 0.0}
+        # summed in the settings' order, as before the terms were typed (same rounding)
+        active = [terms[name] for name in settings if terms[name].weight != 0.0]
+        self._rewards = {t.name: t.compute for t in active}
+        self.reward_weights = {t.name: t.weight * self.dt for t in active}
 
     def representations(self, group=C2) -> dict[str, Rep]:
         """The representation of every observation group and of the actions."""

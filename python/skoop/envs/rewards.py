@@ -7,6 +7,7 @@ task file says which terms it uses, with which weight and parameters.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -16,6 +17,18 @@ from skoop.envs.rotations import rotate, wrap_to_pi
 if TYPE_CHECKING:
     from skoop.envs.legged import LeggedTask
     from skoop.envs.tasks.stand_dance import StandDance
+
+
+@dataclass(frozen=True)
+class RewardTerm:
+    """One term of a task's reward: its label (the cfg.rewards field its weight
+    comes from, and the name it is logged under), its weight (multiplied by dt
+    in the env; 0 disables it) and the function computing it per env."""
+
+    name: str
+    weight: float
+    compute: Callable[[], np.ndarray]
+
 
 LIFT_LOW, LIFT_TARGET = 0.15, 0.42  # base height band of the bipedal stance (m above the rear feet)
 FOOT_OFFSETS = {"FL": 0.5, "FR": 0.0, "RL": 0.0, "RR": 0.5}  # gait phase per foot: rear legs 180 deg apart
@@ -165,20 +178,21 @@ def foot_shift(t: LeggedTask) -> np.ndarray:
 
 def shared_penalties(
     t: LeggedTask, penalised: tuple[str, ...], swing_profile: Callable[[], np.ndarray] | None = None
-) -> dict[str, Callable[[], np.ndarray]]:
-    """The penalties of PenaltyWeights by name, for a task's reward_terms (the
-    collision count over `penalised`); a task whose rear feet follow another
-    swing profile passes its own feet_clearance term as `swing_profile`."""
-    return {
-        "feet_slip": lambda: feet_slip(t),
-        "feet_clearance": swing_profile or (lambda: feet_clearance(t)),
-        "collision": lambda: collision(t, penalised),
-        "torque_limits": lambda: torque_limits(t),
-        "rear_air": lambda: rear_air(t),
-        "action_rate": lambda: action_rate(t),
-        "action_q_diff": lambda: action_q_diff(t),
-        "dof_vel": lambda: dof_vel(t),
-        "dof_acc": lambda: dof_acc(t),
-        "dof_pos_limits": lambda: dof_pos_limits(t),
-        "foot_shift": lambda: foot_shift(t),
-    }
+) -> tuple[RewardTerm, ...]:
+    """The penalties of PenaltyWeights, weighted by the task's cfg.rewards, for
+    its reward_terms (the collision count over `penalised`); a task whose rear
+    feet follow another swing profile passes its own feet_clearance as `swing_profile`."""
+    w = t.cfg.rewards
+    return (
+        RewardTerm("feet_slip", w.feet_slip, lambda: feet_slip(t)),
+        RewardTerm("feet_clearance", w.feet_clearance, swing_profile or (lambda: feet_clearance(t))),
+        RewardTerm("collision", w.collision, lambda: collision(t, penalised)),
+        RewardTerm("torque_limits", w.torque_limits, lambda: torque_limits(t)),
+        RewardTerm("rear_air", w.rear_air, lambda: rear_air(t)),
+        RewardTerm("action_rate", w.action_rate, lambda: action_rate(t)),
+        RewardTerm("action_q_diff", w.action_q_diff, lambda: action_q_diff(t)),
+        RewardTerm("dof_vel", w.dof_vel, lambda: dof_vel(t)),
+        RewardTerm("dof_acc", w.dof_acc, lambda: dof_acc(t)),
+        RewardTerm("dof_pos_limits", w.dof_pos_limits, lambda: dof_pos_limits(t)),
+        RewardTerm("foot_shift", w.foot_shift, lambda: foot_shift(t)),
+    )

@@ -283,16 +283,16 @@ class PushDoor(LeggedTask):
     def upright_direction(self) -> np.ndarray:
         return R.upright_vector(self, self.cfg.upright_lean)
 
-    def reward_terms(self):
-        lean = self.cfg.upright_lean
-        return {
-            "only_move_forward": lambda: only_move_forward(self),
-            "face_forward": lambda: 1.0 - np.cos(self.heading),
-            "not_too_upright": lambda: not_too_upright(self),
-            "upright": lambda: R.upright(self, lean),
-            "lift_up_linear": lambda: R.lift_up_linear(self, relative_to_feet=False),
-            **R.shared_penalties(self, PENALISED, swing_profile=lambda: alternating_feet_clearance(self)),
-        }
+    def reward_terms(self) -> tuple[R.RewardTerm, ...]:
+        lean, w, Term = self.cfg.upright_lean, self.cfg.rewards, R.RewardTerm
+        return (
+            Term("only_move_forward", w.only_move_forward, lambda: only_move_forward(self)),
+            Term("face_forward", w.face_forward, lambda: 1.0 - np.cos(self.heading)),
+            Term("not_too_upright", w.not_too_upright, lambda: not_too_upright(self)),
+            Term("upright", w.upright, lambda: R.upright(self, lean)),
+            Term("lift_up_linear", w.lift_up_linear, lambda: R.lift_up_linear(self, relative_to_feet=False)),
+            *R.shared_penalties(self, PENALISED, swing_profile=lambda: alternating_feet_clearance(self)),
+        )
 
     # --- terminations (TASKS.md): contact on the base, thighs or calves; a joint at
     # its limit; lifting a rear foot or jerking a joint while getting up; a front

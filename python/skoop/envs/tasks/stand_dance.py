@@ -101,16 +101,16 @@ class StandDance(LeggedTask):
 
     # --- rewards
 
-    def reward_terms(self):
-        lean = self.cfg.upright_lean
-        return {
-            "tracking_lin_vel": lambda: R.tracking_lin_vel(self, lean),
-            "tracking_ang_vel": lambda: R.tracking_ang_vel(self, lean),
-            "upright": lambda: R.upright(self, lean),
-            "lift_up_linear": lambda: R.lift_up_linear(self),
-            "tilt_rate": lambda: R.tilt_rate(self, lean, self.cfg.tilt_rate_gate_cos),
-            **R.shared_penalties(self, PENALISED),
-        }
+    def reward_terms(self) -> tuple[R.RewardTerm, ...]:
+        lean, w, Term = self.cfg.upright_lean, self.cfg.rewards, R.RewardTerm
+        return (
+            Term("tracking_lin_vel", w.tracking_lin_vel, lambda: R.tracking_lin_vel(self, lean)),
+            Term("tracking_ang_vel", w.tracking_ang_vel, lambda: R.tracking_ang_vel(self, lean)),
+            Term("upright", w.upright, lambda: R.upright(self, lean)),
+            Term("lift_up_linear", w.lift_up_linear, lambda: R.lift_up_linear(self)),
+            Term("tilt_rate", w.tilt_rate, lambda: R.tilt_rate(self, lean, self.cfg.tilt_rate_gate_cos)),
+            *R.shared_penalties(self, PENALISED),
+        )
 
     # --- terminations (TASKS.md): contact on the base, thighs, front calves or
     # front feet; a joint at its limit; lifting a rear foot or jerking a joint

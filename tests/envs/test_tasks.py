@@ -96,7 +96,7 @@ def test_the_drawn_restitution_reaches_the_contacts():
         model.geom_solref[:] = task.sim.expand("geom_solref")[env]
         data.qpos[:] = task.sim.qpos[env]
         mujoco.mj_forward(model, data)
-        e = task.restitution[env]
+        e = task.physical.restitution[env]
         want = -np.log(e) / np.sqrt(np.pi**2 + np.log(e) ** 2)
         assert data.ncon > 0
         for c in data.contact[: data.ncon]:
@@ -126,8 +126,8 @@ def test_door_pushes_also_slow_the_robot_down():
 
 
 def test_evaluation_keeps_the_centre_of_mass_in_place():
-    assert np.any(make_task("stand-dance", small("stand-dance")).com_offset != 0)
-    assert np.all(make_task("stand-dance", small("stand-dance", eval_mode=True)).com_offset == 0)
+    assert np.any(make_task("stand-dance", small("stand-dance")).physical.com_offset != 0)
+    assert np.all(make_task("stand-dance", small("stand-dance", eval_mode=True)).physical.com_offset == 0)
 
 
 def test_robots_past_the_top_slope_level_go_to_a_random_level():
@@ -250,10 +250,10 @@ def test_link_mass_ranges_come_from_the_config():
     cfg.randomization.link_mass = dataclasses.replace(cfg.randomization.link_mass, thigh=(0.2, 0.3), foot=(0.0, 0.0))
     task = make_task("stand-dance", cfg)
     kinds = np.array([name.split("_")[-1] for name in task.contact_names])
-    thighs = task.link_mass_offset[:, kinds == "thigh"]
+    thighs = task.physical.link_mass_offset[:, kinds == "thigh"]
     assert np.all((thighs >= 0.2) & (thighs <= 0.3))
-    assert np.all(task.link_mass_offset[:, kinds == "foot"] == 0.0)
-    calves = task.link_mass_offset[:, kinds == "calf"]
+    assert np.all(task.physical.link_mass_offset[:, kinds == "foot"] == 0.0)
+    calves = task.physical.link_mass_offset[:, kinds == "calf"]
     assert np.all(np.abs(calves) <= 0.05) and calves.std() > 0  # the default range, still drawn
 
 

@@ -45,7 +45,7 @@ def test_different_simulation_settings(runs):
         "stand-dance",
         eval_env_config(run.cfg, 1, 0, overrides=["env.randomization.enabled=false", *CONDITIONS["friction 0.4"]]),
     )
-    assert friction.friction.tolist() == [0.4]
+    assert friction.physical.friction.tolist() == [0.4]
 
 
 def test_sim2sim_needs_commands(runs, capsys):

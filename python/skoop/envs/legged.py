@@ -23,6 +23,7 @@ from skoop.envs import rotations as rot
 from skoop.envs.config import (
     LeggedConfig,
 )
+from skoop.envs.randomization import PhysicalParameters, uniform_or_midpoint
 from skoop.envs.sim import BatchedSim
 from skoop.robots import RobotSpec
 from skoop.symmetry import C2, Axial, Field, Invariant, Joints, Named, ObservationLayout, Polar, Rep
@@ -113,14 +114,14 @@ class LeggedTask:
         return (
             ObsTerm(Field("base_lin_vel", Polar(), 2.0), lambda t: t.base_lin_vel),
             ObsTerm(Field("base_ang_vel", Axial(), 0.25), lambda t: t.base_ang_vel),
-            ObsTerm(Field("friction", Invariant()), lambda t: t.normalized(t.friction, dr.friction)),
-            ObsTerm(Field("restitution", Invariant()), lambda t: t.normalized(t.restitution, dr.restitution)),
+            ObsTerm(Field("friction", Invariant()), lambda t: t.normalized(t.physical.friction, dr.friction)),
+            ObsTerm(Field("restitution", Invariant()), lambda t: t.normalized(t.physical.restitution, dr.restitution)),
             ObsTerm(
                 Field("joint_friction", Joints(self.robot.symmetry, signed=False)),
-                lambda t: t.normalized(t.joint_friction, dr.joint_friction),
+                lambda t: t.normalized(t.physical.joint_friction, dr.joint_friction),
             ),
-            ObsTerm(Field("com_offset", Polar()), lambda t: t.normalized(t.com_offset, dr.com_offset_xz)),
-            ObsTerm(Field("added_mass", Invariant()), lambda t: t.normalized(t.added_mass, dr.added_mass)),
+            ObsTerm(Field("com_offset", Polar()), lambda t: t.normalized(t.physical.com_offset, dr.com_offset_xz)),
+            ObsTerm(Field("added_mass", Invariant()), lambda t: t.normalized(t.physical.added_mass, dr.added_mass)),
             ObsTerm(Field("contacts", Named(contact_bodies)), lambda t: t.contact(contact_bodies, 0.1)),
         )
 
@@ -278,66 +279,21 @@ class LeggedTask:
 
     def draw_parameter(self, lo_hi: tuple[float, float], shape: tuple[int, ...] = ()) -> np.ndarray:
         """(num_envs, *shape) values uniform in lo_hi, or its midpoint with randomisation off."""
-        lo, hi = lo_hi
-        size = (self.num_envs,) + shape
-        return self.rng.uniform(lo, hi, size) if self.cfg.randomization.enabled else np.full(size, (lo + hi) / 2)
+        return uniform_or_midpoint(self.rng, lo_hi, (self.num_envs,) + shape, self.cfg.randomization.enabled)
 
     def _randomize_at_creation(self) -> None:
         """Per-env physical parameters, fixed for the env's life (as the reference)."""
-        dr, n, m = self.cfg.randomization, self.num_envs, self.model
-        on, draw = dr.enabled, self.draw_parameter
-        self.friction = np.full(n, self.cfg.friction) if self.cfg.friction is not None else draw(dr.friction)
-        self.restitution = draw(dr.restitution) if on else np.zeros(n)
-        self.added_mass = (
-            np.full(n, self.cfg.added_mass)
-            if self.cfg.added_mass is not None
-            else (draw(dr.added_mass) if on else np.zeros(n))
+        self.physical = PhysicalParameters.draw(
+            self.cfg, self.rng, self.model, self.contact_names, self.robot.base_body, self.nj
         )
-        self.com_offset = np.zeros((n, 3))
-        if on and not self.cfg.eval_mode:  # the reference evaluates with the CoM where it belongs
-            self.com_offset[:, [0, 2]] = self.rng.uniform(*dr.com_offset_xz, (n, 2))
-        self.joint_friction = draw(dr.joint_friction, (self.nj,))
-        self.joint_damping = draw(dr.joint_damping, (self.nj,))
-        nominal = {name: m.body(name).mass[0] for name in self.contact_names}
-        self.link_mass_offset = np.zeros((n, len(self.contact_names)))
-        if on and dr.link_masses:
-            for i, name in enumerate(self.contact_names):
-                link = name.split("_")[-1]
-                if name == self.robot.base_body:
-                    # the base has added_mass instead; its empty range still draws,
-                    # which keeps the random stream of earlier versions
-                    lo, hi = 0.0, 0.0
-                elif hasattr(dr.link_mass, link):
-                    lo, hi = getattr(dr.link_mass, link)
-                else:
-                    raise ValueError(f"randomization.link_mass has no range for the robot's link {link!r}")
-                self.link_mass_offset[:, i] = self.rng.uniform(max(lo, -nominal[name] / 2), hi, n)
         self.randomize_task_parameters()
         self._apply_physical_parameters()
 
     def _apply_physical_parameters(self) -> None:
-        m, sim = self.model, self.sim
-        friction = sim.expand("geom_friction")
-        friction[:, :, 0] = self.friction[:, None]  # robot and terrain alike: contacts use the max
-        # restitution as the contact damping ratio z of MuJoCo's soft contacts,
-        # from e = exp(-pi z / sqrt(1 - z^2)): e = 0 -> z = 1 (no bounce)
-        solref = sim.expand("geom_solref")
-        e = np.clip(self.restitution, 1e-6, 0.99)
-        z = np.where(self.restitution <= 1e-6, 1.0, -np.log(e) / np.sqrt(np.pi**2 + np.log(e) ** 2))
-        # on every geom of the env: MuJoCo averages the two geoms' solref in a
-        # contact, so a robot-only value would be halfway to the floor's z = 1
-        solref[:, :, 1] = z[:, None]
-        mass = sim.expand("body_mass")
-        for i, name in enumerate(self.contact_names):
-            mass[:, m.body(name).id] = m.body(name).mass[0] + self.link_mass_offset[:, i]
-        mass[:, self.base_id] += self.added_mass
-        self.robot_mass = mass[:, m.body_rootid == self.base_id].sum(axis=1)
-        sim.expand("body_ipos")[:, self.base_id] = m.body_ipos[self.base_id] + self.com_offset
-        sim.expand("dof_frictionloss")[:, 6 : 6 + self.nj] = self.joint_friction
-        sim.expand("dof_damping")[:, 6 : 6 + self.nj] = self.joint_damping
+        self.robot_mass = self.physical.apply(self.sim, self.contact_names, self.base_id, self.nj)
         self.apply_task_parameters()
-        sim.set_const()
-        self._gain, self._bias = sim.expand("actuator_gainprm"), sim.expand("actuator_biasprm")
+        self.sim.set_const()
+        self._gain, self._bias = self.sim.expand("actuator_gainprm"), self.sim.expand("actuator_biasprm")
 
     def _apply_gains(self, ids: np.ndarray) -> None:
         r = self.robot
@@ -675,12 +631,9 @@ class LeggedTask:
         """Make envs `dst` the exact sagittal mirror of envs `src`: physical
         parameters, simulation state, action history and task state."""
         jp, js, lp = self.joint_perm, self.joint_signs, self.leg_perm
-        for name in ("friction", "restitution", "added_mass"):
-            getattr(self, name)[dst] = getattr(self, name)[src]
-        self.com_offset[dst] = self.com_offset[src] * np.array([1.0, -1.0, 1.0])
-        for name in ("joint_friction", "joint_damping", "kp_factor", "kd_factor"):
-            getattr(self, name)[dst] = getattr(self, name)[src][:, jp]
-        self.link_mass_offset[dst] = self.link_mass_offset[src][:, self.body_perm]
+        self.physical.mirror(src, dst, jp, self.body_perm)
+        for gains in (self.kp_factor, self.kd_factor):
+            gains[dst] = gains[src][:, jp]
         self.mirror_task_state(src, dst)  # task parameters too, before they are applied
         self._apply_physical_parameters()
         self._apply_gains(dst)

@@ -117,6 +117,7 @@ def alternating_feet_clearance(t: PushDoor) -> np.ndarray:
 
 
 def front_foot_down(t: PushDoor) -> np.ndarray:
+    """A front foot down once the robot should walk on its rear legs."""
     low = (t.foot_pos[:, t.front_ids, 2] < t.cfg.terminations.front_foot_z).any(axis=1)
     return low & (t.episode_step > t.cfg.move_after_steps)
 

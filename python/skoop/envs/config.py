@@ -21,7 +21,8 @@ class ControlConfig:
     decimation: int = 4  # physics sub-steps per policy step (dt_sim 0.005 -> 50 Hz)
     swing_lag_substeps: int = 6  # a swing leg sees the action from 6 sub-steps ago
     stance_lag_substeps: int = 1
-    swing_height: float = 0.019  # a foot whose centre is this far above the terrain is swinging
+    # a foot whose centre is this far above the terrain is swinging (None: the robot's foot radius)
+    swing_height: float | None = None
     action_clip: float = 100.0
 
 

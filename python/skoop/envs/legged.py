@@ -463,7 +463,8 @@ class LeggedTask:
         this policy step a leg with lag L sees the action of policy step
         floor((j - L) / decimation) relative to now (0, -1 or -2)."""
         c, r = self.cfg.control, self.robot
-        swing = self.foot_height > c.swing_height  # (N, legs) at the start of the step
+        swing_height = r.foot_radius if c.swing_height is None else c.swing_height
+        swing = self.foot_height > swing_height  # (N, legs) at the start of the step
         lag = np.where(swing, c.swing_lag_substeps, c.stance_lag_substeps)[:, self.leg_of_joint]  # (N, nj)
         history = np.stack([self.actions, self.last_actions, self.older_actions])  # now, -1, -2
         seq = np.empty((self.num_envs, c.decimation, self.nj))

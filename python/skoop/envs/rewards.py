@@ -30,7 +30,6 @@ class RewardTerm:
     compute: Callable[[], np.ndarray]
 
 
-LIFT_LOW, LIFT_TARGET = 0.15, 0.42  # base height band of the bipedal stance (m above the rear feet)
 FOOT_OFFSETS = {"FL": 0.5, "FR": 0.0, "RL": 0.0, "RR": 0.5}  # gait phase per foot: rear legs 180 deg apart
 
 
@@ -71,7 +70,8 @@ def stand_scale(t: LeggedTask, lean: float) -> np.ndarray:
     """is_stand x height_scale: tracking only counts while standing up on the rear legs."""
     is_stand = upright_cos(t, lean) > 0.9
     h = t.base_pos[:, 2] - t.rear_terrain_height()
-    return is_stand * (np.clip(h, 0.25, 0.35) - 0.25) / 0.1
+    lo, hi = t.robot.upright.stand_low, t.robot.upright.stand_high
+    return is_stand * (np.clip(h, lo, hi) - lo) / (hi - lo)
 
 
 def yaw_frame_velocity(t: LeggedTask) -> np.ndarray:
@@ -105,7 +105,8 @@ def tilt_rate(t: LeggedTask, lean: float, gate_cos: float) -> np.ndarray:
 
 def lift_up_linear(t: LeggedTask, relative_to_feet: bool = True) -> np.ndarray:
     h = t.base_pos[:, 2] - (t.rear_terrain_height() if relative_to_feet else 0.0)
-    return np.clip((h - LIFT_LOW) / (LIFT_TARGET - LIFT_LOW), 0.0, 1.0)
+    lo, hi = t.robot.upright.lift_low, t.robot.upright.lift_target
+    return np.clip((h - lo) / (hi - lo), 0.0, 1.0)
 
 
 def feet_slip(t: LeggedTask) -> np.ndarray:
@@ -129,7 +130,7 @@ def collision(t: LeggedTask, bodies: tuple[str, ...]) -> np.ndarray:
 
 
 def torque_limits(t: LeggedTask) -> np.ndarray:
-    return np.sum(np.clip(np.abs(t.torques) - 0.5 * t.robot.torque_limit, 0.0, None), axis=1)
+    return np.sum(np.clip(np.abs(t.torques) - 0.5 * t.robot.joint_torque_limits, 0.0, None), axis=1)
 
 
 def rear_air(t: LeggedTask) -> np.ndarray:

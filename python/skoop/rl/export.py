@@ -110,7 +110,7 @@ def export(run_dir: Path, out_dir: Path | None = None) -> tuple[Path, Path]:
             "action_scale": robot.action_scale,
             "kp": robot.kp,
             "kd": robot.kd,
-            "torque_limit": robot.torque_limit,
+            "torque_limits": robot.joint_torque_limits.tolist(),  # N m, per joint
         },
         "control_dt": task.dt,
     }

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import astuple, dataclass, field
 from functools import cached_property
 from pathlib import Path
 
@@ -11,6 +11,23 @@ import mujoco
 import numpy as np
 
 from skoop.symmetry import JointSymmetry
+
+
+@dataclass(frozen=True)
+class UprightHeights:
+    """Heights of the base (m above the rear feet, or above the ground for
+    `walking`) at which the two-legged tasks' rewards pay. The defaults are the
+    paper's, tuned for the Cyberdog 2; other robots scale them (see `scaled`)."""
+
+    lift_low: float = 0.15  # lift_up_linear starts paying here ...
+    lift_target: float = 0.42  # ... and pays in full here
+    stand_low: float = 0.25  # the tracking terms' height_scale rises from 0 here ...
+    stand_high: float = 0.35  # ... to 1 here
+    walking: float = 0.35  # the door's only_move_forward counts above this base height
+
+    def scaled(self, k: float) -> UprightHeights:
+        """All heights times k: for a robot k times the size of the one these were tuned for."""
+        return UprightHeights(*(k * h for h in astuple(self)))
 
 
 @dataclass(frozen=True)
@@ -37,9 +54,11 @@ class RobotSpec:
     sit_pose: Mapping[str, float] = field(default_factory=dict)
     kp: float = 30.0
     kd: float = 3.0
-    torque_limit: float = 12.0
+    #: N m, for every joint or by joint kind
+    torque_limit: float | Mapping[str, float] = 12.0
     action_scale: float = 0.25
     foot_radius: float = 0.019
+    upright: UprightHeights = field(default_factory=UprightHeights)
     #: joint kinds each reflection negates (see JointSymmetry.from_names)
     negated: Mapping[str, tuple[str, ...]] = field(
         default_factory=lambda: {"sagittal": ("hip",), "transversal": ("thigh", "calf")}
@@ -60,6 +79,12 @@ class RobotSpec:
     def pose(self, by_kind: Mapping[str, float]) -> np.ndarray:
         """Joint angles in joint order from angles per joint kind."""
         return np.array([by_kind[k] for _ in self.legs for k in self.joint_kinds])
+
+    @property
+    def joint_torque_limits(self) -> np.ndarray:
+        """Torque limit of each joint, in joint order (N m)."""
+        t = self.torque_limit
+        return self.pose(t) if isinstance(t, Mapping) else np.full(self.num_joints, float(t))
 
     @property
     def front_legs(self) -> tuple[str, ...]:

@@ -49,7 +49,6 @@ class DoorRewardShape:
 
     forward_velocity: float = 0.5  # m/s: only_move_forward's target world velocity, along x
     forward_width: float = 0.05  # (m/s)^2: its exp(-error^2 / width)
-    walking_height: float = 0.35  # m: it counts only with the base above this
     too_upright_angle: float = 0.05  # rad: not_too_upright penalises the body x axis within this of vertical
     swing_height: float = 0.05  # m: feet_clearance lifts a rear foot this high over ...
     foot_clearance: float = 0.02  # m: ... this resting height
@@ -94,11 +93,12 @@ class PushDoorConfig(LeggedConfig):
 
 
 def only_move_forward(t: PushDoor) -> np.ndarray:
-    """Walking at the target velocity along world x, on the rear legs, once it should move."""
+    """Walking at the target velocity along world x, on the rear legs (the base
+    above the robot's upright.walking height), once it should move."""
     shape = t.cfg.reward_shape
     error = t.base_lin_vel_world - [shape.forward_velocity, 0.0, 0.0]
     tracking = np.exp(-np.sum(error**2, axis=1) / shape.forward_width)
-    return tracking * (t.base_pos[:, 2] > shape.walking_height) * (t.episode_step > t.cfg.move_after_steps)
+    return tracking * (t.base_pos[:, 2] > t.robot.upright.walking) * (t.episode_step > t.cfg.move_after_steps)
 
 
 def not_too_upright(t: PushDoor) -> np.ndarray:

@@ -11,7 +11,7 @@ from skoop.envs import make_task, task_config
 from skoop.envs.legged import ObsTerm
 from skoop.envs.symmetry_check import check_symmetry
 from skoop.envs.tasks.stand_dance import StandDance
-from skoop.robots import CYBERDOG2
+from skoop.robots import CYBERDOG2, ROBOTS
 from skoop.symmetry import Field, Invariant
 
 TASKS = sorted(ALL_TASKS)
@@ -27,10 +27,11 @@ def check_cfg(name, pairs=6):
     )
 
 
+@pytest.mark.parametrize("robot", sorted(ROBOTS))
 @pytest.mark.parametrize("task", TASKS)
-def test_mirrored_state_and_action_give_the_mirrored_step(task):
-    report = check_symmetry(task, pairs=6, steps=8)
-    assert report.ok(1e-6), report.table(1e-6)
+def test_mirrored_state_and_action_give_the_mirrored_step(task, robot):
+    report = check_symmetry(task, robot, pairs=6, steps=8)
+    assert report.ok(1e-10), report.table(1e-10)
     assert report.compared >= 24, "most pair-steps must be compared"
     assert report.reward_terms == set(reward_terms(task)), "every reward term was compared"
     assert report.errors[-1].group == "reward"

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from skoop.envs import TASKS, RslRlVecEnv, make_task, task_config
-from skoop.robots import get_robot
+from skoop.robots import ROBOTS, get_robot
 
 ALL = sorted(TASKS)
 
@@ -16,9 +16,11 @@ def small(name, **kw):
     return dataclasses.replace(task_config(name), num_envs=8, **kw)
 
 
+@pytest.mark.parametrize("robot", sorted(ROBOTS))
 @pytest.mark.parametrize("name", ALL)
-def test_200_random_steps(name):
-    task = make_task(name, small(name))
+def test_200_random_steps(name, robot):
+    task = make_task(name, small(name), robot)
+    assert task.robot.name == robot
     rng = np.random.default_rng(0)
     dims = {k: v.shape[1] for k, v in task.last_obs.items()}
     assert dims == {

@@ -1,23 +1,17 @@
-"""The Cyberdog 2 model: what was generated is what ships, the published
-figures are in it, it is mirror-symmetric, and it stands."""
+"""The Cyberdog 2 model: the published figures are in it and it stands
+(tests/robots/test_robots.py checks what every robot must satisfy)."""
 
 import mujoco
 import numpy as np
 import pytest
 
 from skoop.robots import CYBERDOG2, get_robot
-from skoop.robots import cyberdog2 as c2
 
 
 def model():
     spec = CYBERDOG2.spec()
     spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=1, conaffinity=2)
     return spec.compile()
-
-
-def test_shipped_mjcf_is_the_generated_one():
-    assert CYBERDOG2.mjcf.name == "cyberdog2.xml"
-    assert CYBERDOG2.mjcf.read_text() == c2.mjcf(), "run scripts/generate-robot-mjcf"
 
 
 def test_published_figures():
@@ -38,27 +32,6 @@ def test_published_figures():
     assert np.all(m.dof_armature[6:] == 0.005)
     assert np.all(m.actuator_gainprm[:, 0] == 30) and np.all(m.actuator_biasprm[:, 2] == -3)
     np.testing.assert_allclose(m.actuator_forcerange, np.tile([-12, 12], (12, 1)))
-
-
-def test_left_and_right_are_mirror_images():
-    m = model()
-    flip = np.array([1.0, -1.0, 1.0])
-    for left, right in [("FL", "FR"), ("RL", "RR")]:
-        for link in ("hip", "thigh", "calf", "foot"):
-            a, b = m.body(f"{left}_{link}"), m.body(f"{right}_{link}")
-            np.testing.assert_array_equal(a.pos * flip, b.pos)
-            np.testing.assert_array_equal(a.ipos * flip, b.ipos)
-            np.testing.assert_array_equal(a.inertia, b.inertia)
-            assert a.mass == b.mass
-
-
-def test_only_robot_terrain_contacts():
-    m = model()
-    robot = [g for g in range(m.ngeom) if m.geom_bodyid[g] != 0]
-    for i in robot:
-        for j in robot:
-            assert not (m.geom_contype[i] & m.geom_conaffinity[j]), "robot geoms must not collide with each other"
-        assert m.geom_contype[0] & m.geom_conaffinity[i] or m.geom_contype[i] & m.geom_conaffinity[0]
 
 
 def test_it_stands_in_the_default_pose():

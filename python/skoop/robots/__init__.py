@@ -1,9 +1,10 @@
 """Robots the tasks can use, each declared by a :class:`RobotSpec`."""
 
 from skoop.robots.cyberdog2 import CYBERDOG2
-from skoop.robots.spec import RobotSpec
+from skoop.robots.go2 import GO2
+from skoop.robots.spec import RobotSpec, UprightHeights
 
-ROBOTS: dict[str, RobotSpec] = {CYBERDOG2.name: CYBERDOG2}
+ROBOTS: dict[str, RobotSpec] = {r.name: r for r in (CYBERDOG2, GO2)}
 
 
 def get_robot(name: str) -> RobotSpec:
@@ -12,4 +13,4 @@ def get_robot(name: str) -> RobotSpec:
     return ROBOTS[name]
 
 
-__all__ = ["CYBERDOG2", "ROBOTS", "RobotSpec", "get_robot"]
+__all__ = ["CYBERDOG2", "GO2", "ROBOTS", "RobotSpec", "UprightHeights", "get_robot"]

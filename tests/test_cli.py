@@ -89,6 +89,22 @@ def test_train_then_export(tmp_path, capsys):
     assert (run / "exported" / "policy.onnx").is_file() and (run / "exported" / "policy.json").is_file()
 
 
+def test_train_on_the_second_robot_and_keep_it_on_resume(tmp_path, capsys):
+    import yaml
+
+    run = tmp_path / "run"
+    args = ["train", "--task", "push-door", "--robot", "go2", "--iterations", "1", "--run-dir", str(run), *TINY]
+    assert cli.main(args) == 0
+    assert yaml.safe_load((run / "config.yaml").read_text())["robot"] == "go2"
+    assert cli.main(["train", "--resume", str(run), "--robot", "cyberdog2"]) == 2
+    assert "--robot cannot change on --resume" in capsys.readouterr().err
+    assert cli.main(["export", str(run)]) == 0
+    spec = json.loads((run / "exported" / "policy.json").read_text())
+    assert spec["robot"] == "go2" and spec["output"]["torque_limits"] == [23.7, 23.7, 45.43] * 4
+    assert cli.main(["train", "--robot", "spot", "--run-dir", str(tmp_path / "spot")]) == 2
+    assert "unknown robot 'spot'" in capsys.readouterr().err
+
+
 def test_a_paper_preset_applies_before_overrides(tmp_path):
     from pathlib import Path
 

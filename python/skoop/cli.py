@@ -35,7 +35,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     suite = importlib.import_module(f"skoop.bench.{args.suite}")  # native, nn, env or train (argparse's choices)
     sizes = suite.Sizes.quick() if args.quick else suite.Sizes()
-    for name in ("num_envs", "iterations", "device"):  # size options a suite may have
+    for name in ("robot", "num_envs", "iterations", "device"):  # size options a suite may have
         value = getattr(args, name)
         if not value:
             continue
@@ -78,7 +78,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.resume:
         fixed = [
             f"--{flag.replace('_', '-')}"
-            for flag in ("task", "algo", "num_envs", "seed", "run_dir", "config")
+            for flag in ("task", "algo", "robot", "num_envs", "seed", "run_dir", "config")
             if getattr(args, flag) is not None
         ]
         if fixed:
@@ -96,7 +96,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     cfg = default_config(args.task or "stand-dance", args.algo or "skoop")
     if args.config:
         apply_overrides(cfg, _preset_overrides(Path(args.config)))
-    for flag in ("num_envs", "iterations", "seed", "device", "run_dir"):
+    for flag in ("robot", "num_envs", "iterations", "seed", "device", "run_dir"):
         if getattr(args, flag) is not None:
             setattr(cfg, flag, getattr(args, flag))
     apply_overrides(cfg, args.overrides)
@@ -285,6 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
         dest="num_envs",
         help="native, env, train: the number of envs (train default 256)",
     )
+    p.add_argument("--robot", help="env: the robot (default cyberdog2; go2)")
     p.add_argument("--iterations", type=_at_least(1), help="train: timed rounds (default 6)")
     p.add_argument("--device", help="train: the policy's and learner's device, cpu or cuda (default cpu)")
     p.add_argument(
@@ -296,6 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train a variant on a task (small CPU defaults; configs/ for paper scale)")
     p.add_argument("--task", help="stand-dance (default), walk-slope or push-door")
     p.add_argument("--algo", help="ppo, ppo-eqic, skoop-nosym-nopred, skoop-nosym, skoop-nopred, skoop (default)")
+    p.add_argument("--robot", help="cyberdog2 (default) or go2")
     p.add_argument("--num-envs", type=_at_least(1), dest="num_envs", help="default 64")
     p.add_argument("--iterations", type=_at_least(1), help="total learning iterations of the run (also when resuming)")
     p.add_argument("--seed", type=_at_least(0))

@@ -23,6 +23,7 @@ from skoop.envs.sim import BatchedSim
 @dataclass(frozen=True)
 class Sizes:
     task: str = "stand-dance"
+    robot: str = "cyberdog2"
     num_envs: tuple[int, ...] = (256, 1024)
     steps: int = 200
 
@@ -31,9 +32,10 @@ class Sizes:
         return cls(num_envs=(32,), steps=20)
 
 
-def bench_task(name: str, num_envs: int, seed: int, threads: int) -> LeggedTask:
+def bench_task(name: str, num_envs: int, seed: int, threads: int, robot: str = "cyberdog2") -> LeggedTask:
     """The benchmarked task at its default configuration."""
-    return make_task(name, dataclasses.replace(task_config(name), num_envs=num_envs, seed=seed, sim_threads=threads))
+    cfg = dataclasses.replace(task_config(name), num_envs=num_envs, seed=seed, sim_threads=threads)
+    return make_task(name, cfg, robot)
 
 
 def raw_physics_seconds(task: LeggedTask, actions: np.ndarray, threads: int) -> float:
@@ -55,8 +57,8 @@ def raw_physics_seconds(task: LeggedTask, actions: np.ndarray, threads: int) -> 
 def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
     results = []
     for n in sizes.num_envs:
-        progress(f"[bench env] {sizes.task} at {n} envs ...")
-        task = bench_task(sizes.task, n, seed, threads)
+        progress(f"[bench env] {sizes.task} on {sizes.robot} at {n} envs ...")
+        task = bench_task(sizes.task, n, seed, threads, sizes.robot)
         rng = np.random.default_rng(seed)
         actions = rng.uniform(-0.3, 0.3, (sizes.steps, n, task.nj))
         task.step(actions[0])
@@ -69,7 +71,7 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
         fraction = t_raw / t_env
         results.append(
             Result(
-                case=f"{sizes.task}, {n} envs, random actions ({task.sim.batch.nthread} threads)",
+                case=f"{sizes.task}, {sizes.robot}, {n} envs, random actions ({task.sim.batch.nthread} threads)",
                 time_s=t_env,
                 baselines_s={"raw physics (mujoco.batch, 4 sub-steps)": t_raw},
                 goal=">= 70 % of the raw physics ceiling",

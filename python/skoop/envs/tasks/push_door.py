@@ -31,7 +31,6 @@ POST = (0.05, 0.06, 2.84)  # frame posts, at the hinge and 0.97 m along
 #: frame orientations (w, x, y, z): the right door spans -y from its hinge; the
 #: left one is its mirror image (180 deg about (1, 1, 0)/sqrt 2, the box being symmetric)
 FRAME_QUAT = {"right": (0.70710678, 0.0, 0.0, -0.70710678), "left": (0.0, 0.70710678, 0.70710678, 0.0)}
-PENALISED = ("base", "FR_thigh", "FL_thigh", "FR_calf", "FL_calf", "RL_calf", "RR_calf", "RL_thigh", "RR_thigh")
 
 
 @dataclass
@@ -270,9 +269,14 @@ class PushDoor(LeggedTask):
             ),
         )
 
+    @property
+    def penalised_bodies(self) -> tuple[str, ...]:
+        """Bodies whose contacts the critic sees and the collision term counts."""
+        return self.robot.bodies("base", "thigh", "calf")
+
     def privileged_terms(self) -> tuple[ObsTerm, ...]:
         d = self.cfg.door
-        return self.shared_privileged_terms(PENALISED) + (
+        return self.shared_privileged_terms(self.penalised_bodies) + (
             ObsTerm(
                 Field("hinge_friction", Invariant()), lambda _: self.normalized(self.hinge_friction, d.hinge_friction)
             ),
@@ -292,7 +296,7 @@ class PushDoor(LeggedTask):
             Term("not_too_upright", w.not_too_upright, lambda: not_too_upright(self)),
             Term("upright", w.upright, lambda: R.upright(self, lean)),
             Term("lift_up_linear", w.lift_up_linear, lambda: R.lift_up_linear(self, relative_to_feet=False)),
-            *R.shared_penalties(self, PENALISED, swing_profile=lambda: alternating_feet_clearance(self)),
+            *R.shared_penalties(self, self.penalised_bodies, swing_profile=lambda: alternating_feet_clearance(self)),
         )
 
     # --- terminations (TASKS.md): contact on the base, thighs or calves; a joint at

@@ -16,21 +16,6 @@ from skoop.envs.config import LeggedConfig, PenaltyWeights
 from skoop.envs.legged import LeggedTask, ObsTerm
 from skoop.symmetry import Field, Joints, Named, Polar, VelocityCommand
 
-#: bodies whose contacts the critic sees and the collision term counts
-PENALISED = (
-    "base",
-    "FR_thigh",
-    "FL_thigh",
-    "FR_calf",
-    "FL_calf",
-    "FR_foot",
-    "FL_foot",
-    "RL_calf",
-    "RR_calf",
-    "RL_thigh",
-    "RR_thigh",
-)
-
 
 @dataclass
 class StandDanceRewards(PenaltyWeights):
@@ -93,8 +78,13 @@ class StandDance(LeggedTask):
             ),
         )
 
+    @property
+    def penalised_bodies(self) -> tuple[str, ...]:
+        """Bodies whose contacts the critic sees and the collision term counts."""
+        return self.robot.bodies("base", "thigh", "calf", "front foot")
+
     def privileged_terms(self) -> tuple[ObsTerm, ...]:
-        return self.shared_privileged_terms(PENALISED)
+        return self.shared_privileged_terms(self.penalised_bodies)
 
     def upright_direction(self) -> np.ndarray:
         return R.upright_vector(self, self.cfg.upright_lean)
@@ -109,7 +99,7 @@ class StandDance(LeggedTask):
             Term("upright", w.upright, lambda: R.upright(self, lean)),
             Term("lift_up_linear", w.lift_up_linear, lambda: R.lift_up_linear(self)),
             Term("tilt_rate", w.tilt_rate, lambda: R.tilt_rate(self, lean, self.cfg.tilt_rate_gate_cos)),
-            *R.shared_penalties(self, PENALISED),
+            *R.shared_penalties(self, self.penalised_bodies),
         )
 
     # --- terminations (TASKS.md): contact on the base, thighs, front calves or

@@ -9,6 +9,7 @@ import pytest
 from skoop.envs import TASKS as ALL_TASKS
 from skoop.envs import make_task, task_config
 from skoop.envs.legged import ObsTerm
+from skoop.envs.mirroring import mirror_env
 from skoop.envs.symmetry_check import check_symmetry
 from skoop.envs.tasks.stand_dance import StandDance
 from skoop.robots import CYBERDOG2, ROBOTS
@@ -66,8 +67,8 @@ def test_the_mirror_of_the_mirror_is_the_original():
     t = make_task("stand-dance", check_cfg("stand-dance", pairs=2))
     t.step(np.random.default_rng(0).uniform(-0.3, 0.3, (4, 12)))
     before = (t.sim.qpos[:1].copy(), t.history[:1].copy(), t.commands.values[:1].copy())
-    t.mirror_env(np.array([0]), np.array([1]))
-    t.mirror_env(np.array([1]), np.array([0]))
+    mirror_env(t, np.array([0]), np.array([1]))
+    mirror_env(t, np.array([1]), np.array([0]))
     np.testing.assert_allclose(t.sim.qpos[:1], before[0], atol=1e-15)
     np.testing.assert_allclose(t.history[:1], before[1], atol=1e-15)
     np.testing.assert_allclose(t.commands.values[:1], before[2], atol=1e-15)

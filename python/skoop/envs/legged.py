@@ -1,13 +1,14 @@
 """What every quadruped task shares: control with actuation lag, domain
 randomisation, the observation history built from a declared layout,
-commands, the reward pipeline with its curriculum, terminations, resets, and
-mirroring a whole environment state (for the symmetry check).
+commands, the reward pipeline with its curriculum, terminations and resets.
 
 A task (one file in ``tasks/``) declares its scene, its observation terms,
 its privileged terms, its reward terms with weights, and its terminations;
 everything else happens here, vectorised over all envs. The settings are in
 ``envs/config.py``, the shared reward and termination terms in
-``envs/rewards.py`` and ``envs/terminations.py``.
+``envs/rewards.py`` and ``envs/terminations.py``, the randomised physics in
+``envs/randomization.py``, the mirror image of a whole env state (for the
+symmetry check) in ``envs/mirroring.py``.
 """
 
 from __future__ import annotations
@@ -626,49 +627,6 @@ class LeggedTask:
         lo, hi = lo_hi
         return 2.0 * (value - lo) / (hi - lo) - 1.0 if hi > lo else np.zeros_like(value)
 
-    # ------------------------------------------------------------------ mirroring
-
-    def mirror_env(self, src: np.ndarray, dst: np.ndarray) -> None:
-        """Make envs `dst` the exact sagittal mirror of envs `src`: physical
-        parameters, simulation state, action history and task state."""
-        jp, js, lp = self.joint_perm, self.joint_signs, self.leg_perm
-        self.physical.mirror(src, dst, jp, self.body_perm)
-        for gains in (self.kp_factor, self.kd_factor):
-            gains[dst] = gains[src][:, jp]
-        self.mirror_task_state(src, dst)  # task parameters too, before they are applied
-        self._apply_physical_parameters()
-        self._apply_gains(dst)
-        q_src, v_src = self.sim.qpos[src].copy(), self.sim.qvel[src].copy()
-        qpos, qvel = self.mirrored_state(q_src, v_src)
-        # both halves restart from the same solver state (a cold warm start) and current sensors
-        self.sim.set_state(src, q_src, v_src)
-        self.sim.set_state(dst, qpos, qvel)
-        for name in ("actions", "last_actions", "older_actions", "last_joint_vel"):
-            getattr(self, name)[dst] = getattr(self, name)[src][:, jp] * js
-        self.episode_step[dst] = self.episode_step[src]
-        self.gait_index[dst] = (self.gait_index[src] + 0.5) % 1.0  # left and right gait phases swap
-        self.first_foot_pos[dst] = self.mirror_world_points(self.first_foot_pos[src][:, lp])
-        self.start_pos[dst] = self.mirror_world_points(self.start_pos[src])
-        for sums in self.metric_sums.values():
-            sums[dst] = sums[src]
-        self.prev_joint_pos[dst] = self.prev_joint_pos[src][:, jp] * js
-        self._refresh()
-        # the history holds past frames: mirror them with the frame's representation
-        self.history[dst] = self._frame_rep.act(1, self.history[src])
-
-    def mirrored_state(self, qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The sagittal mirror of simulation states (rows of qpos, qvel)."""
-        jp, js, nj = self.joint_perm, self.joint_signs, self.nj
-        qpos, qvel = qpos.copy(), qvel.copy()
-        qpos[:, :3] = self.mirror_world_points(qpos[:, :3])
-        qpos[:, 3:7] = rot.mirror_quat_sagittal(qpos[:, 3:7])
-        qpos[:, 7 : 7 + nj] = qpos[:, 7 : 7 + nj][:, jp] * js
-        qvel[:, :3] = qvel[:, :3] * np.array([1.0, -1.0, 1.0])
-        qvel[:, 3:6] = qvel[:, 3:6] * np.array([-1.0, 1.0, -1.0])  # axial, in the body frame
-        qvel[:, 6 : 6 + nj] = qvel[:, 6 : 6 + nj][:, jp] * js
-        # the rest of qpos and qvel (a door's hinge) is its own mirror in every task here
-        return qpos, qvel
-
     # ------------------------------------------------------------------ checkpoints
 
     def training_state(self) -> dict:
@@ -684,10 +642,6 @@ class LeggedTask:
         self.common_step = int(state["common_step"])
         self.curriculum_scale = float(state["curriculum_scale"])
         self.assist_scale = float(state.get("assist_scale", self.assist_scale))  # absent before the assist existed
-
-    def mirror_world_points(self, p: np.ndarray) -> np.ndarray:
-        """World points mirrored through the env's x-z plane (y -> -y about the origin)."""
-        return p * np.array([1.0, -1.0, 1.0])
 
 
 def add_floor(spec: mujoco.MjSpec, friction: float = 1.0) -> None:

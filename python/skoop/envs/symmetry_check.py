@@ -18,6 +18,7 @@ import numpy as np
 
 from skoop.envs import make_task, task_config
 from skoop.envs.legged import LeggedTask
+from skoop.envs.mirroring import mirror_env, mirrored_state
 from skoop.symmetry import C2, ObservationLayout
 
 
@@ -76,7 +77,7 @@ def _worst_field(layout: ObservationLayout, err: np.ndarray) -> tuple[float, str
 
 def _state_errors(task: LeggedTask, src: np.ndarray, dst: np.ndarray) -> tuple[float, str]:
     q, v = task.sim.qpos, task.sim.qvel
-    want_q, want_v = task.mirrored_state(q[src], v[src])
+    want_q, want_v = mirrored_state(task, q[src], v[src])
     nj = task.nj
     # q and -q are the same rotation
     quat_err = np.minimum(np.abs(want_q[:, 3:7] - q[dst, 3:7]), np.abs(want_q[:, 3:7] + q[dst, 3:7]))
@@ -131,7 +132,7 @@ def check_symmetry(
             worst[group] = (value, where)
 
     for _ in range(steps):
-        task.mirror_env(src, dst)
+        mirror_env(task, src, dst)
         a = rng.uniform(-0.5, 0.5, (n, task.nj))
         obs, rew, done, _, _ = task.step(np.concatenate([a, act.act(1, a)]))
         mismatches += int(np.sum(done[src] != done[dst]))

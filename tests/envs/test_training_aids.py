@@ -88,27 +88,27 @@ def assisted(n=4, **assist):
 def test_the_assist_turns_a_standing_trunk_toward_upright_only():
     task = assisted()
     stand_up(task, 0)
-    task._assist()
+    task.assist.apply(task)
     torque = task.sim.xfrc_applied[0, task.base_id, 3:6].copy()
     # x points up and a little back of the target [0.2, 0, 1]: the torque turns it forward (about +y)
     assert torque[1] > 0 and abs(torque[0]) < 1e-9 and np.all(task.sim.xfrc_applied[0, task.base_id, :3] == 0)
     # the others lie on four legs, beyond the gate: rising is theirs to do
     assert np.all(task.sim.xfrc_applied[1:] == 0)
-    task.assist_scale = 0.5
-    task._assist()
+    task.assist.scale = 0.5
+    task.assist.apply(task)
     np.testing.assert_allclose(task.sim.xfrc_applied[0, task.base_id, 3:6], 0.5 * torque, rtol=1e-12)
 
 
 def test_the_assist_scale_follows_the_episode_lengths():
     task = assisted(step=0.1, every_steps=2)
-    assert task.assist_scale == 1.0
+    assert task.assist.scale == 1.0
     ends = np.array([0, 1])
 
     def check(lengths, common_step):
         task.episode_step[ends] = lengths
         task.common_step = common_step
-        task._adapt_assist(ends)
-        return task.assist_scale
+        task.assist.adapt(task, ends)
+        return task.assist.scale
 
     assert check([700, 500], 2) == pytest.approx(0.9)  # 60 % of the episode: lower
     assert check([700, 500], 3) == pytest.approx(0.9)  # not a check step: only counted
@@ -117,9 +117,9 @@ def test_the_assist_scale_follows_the_episode_lengths():
     assert check([300, 400], 8) == pytest.approx(1.0)  # between the bounds: keep
     state = task.training_state()
     fresh = assisted(step=0.1, every_steps=2)
-    task.assist_scale = 0.3
+    task.assist.scale = 0.3
     fresh.load_training_state(task.training_state())
-    assert fresh.assist_scale == 0.3 and state["assist_scale"] == 1.0
+    assert fresh.assist.scale == 0.3 and state["assist_scale"] == 1.0
 
 
 def test_the_assist_torque_reaches_the_physics():
@@ -138,7 +138,7 @@ def test_evaluation_is_never_assisted():
     cfg.num_envs, cfg.eval_mode, cfg.assist.kp = 2, True, 60.0
     task = make_task("stand-dance", cfg)
     task.step(np.zeros((2, 12)))
-    assert task.assist_scale == 0.0 and np.all(task.sim.xfrc_applied == 0)
+    assert task.assist.scale == 0.0 and np.all(task.sim.xfrc_applied == 0)
 
 
 def test_tasks_without_an_upright_direction_refuse_the_assist():

@@ -26,6 +26,7 @@ from skoop.envs.config import (
 )
 from skoop.envs.randomization import PhysicalParameters, uniform_or_midpoint
 from skoop.envs.sim import BatchedSim
+from skoop.envs.training_aids import Assist, restart_from_standing
 from skoop.robots import RobotSpec
 from skoop.symmetry import C2, Axial, Field, Invariant, Joints, Named, ObservationLayout, Polar, Rep
 
@@ -41,10 +42,6 @@ class ObsTerm:
     field: Field
     compute: Callable[[LeggedTask], np.ndarray]
     noise: float = 0.0
-
-
-#: "standing on the rear legs" for restarts: the body x axis within ~25 deg of vertical
-STANDING_BODY_X_Z = 0.9
 
 
 class LeggedTask:
@@ -254,8 +251,7 @@ class LeggedTask:
         self.prev_joint_pos = np.zeros((n, nj))
         self.episode_step = np.zeros(n, dtype=np.int64)
         self.restarted = np.zeros(n, dtype=bool)  # the episode continues a copied state
-        self.assist_scale = 1.0 if self._assist_on else 0.0
-        self._assist_ended = np.zeros(2)  # episodes ended and their steps since the last assist check
+        self.assist = Assist(self.cfg.assist, self.cfg.eval_mode)
         self.gait_index = np.zeros(n)
         self.first_foot_pos = np.zeros((n, len(self.feet), 3))
         self.history = np.zeros((n, self.cfg.history, self.frame_layout.dim))
@@ -317,7 +313,7 @@ class LeggedTask:
         qpos = np.zeros((k, self.model.nq))
         qvel = np.zeros((k, self.model.nv))
         qpos[:, 2] = self.initial_base_height()
-        qpos[:, 3:7] = self.initial_orientation(k)
+        qpos[:, 3:7] = self._initial_orientation(k)
         qpos[:, 7 : 7 + self.nj] = self.sit_q + self.rng.uniform(-0.1, 0.1, (k, self.nj))
         qvel[:, 0:6] = self.rng.uniform(-0.1, 0.1, (k, 6))
         qvel[:, 6 : 6 + self.nj] = self.rng.uniform(-0.1, 0.1, (k, self.nj))
@@ -342,7 +338,7 @@ class LeggedTask:
         self.first_foot_pos[ids] = self.foot_pos[ids]
         self.reset_task(ids)
 
-    def initial_orientation(self, k: int) -> np.ndarray:
+    def _initial_orientation(self, k: int) -> np.ndarray:
         deg = self.cfg.ood_orientation_deg
         if deg <= 0:
             return np.tile([1.0, 0.0, 0.0, 0.0], (k, 1))
@@ -399,7 +395,7 @@ class LeggedTask:
         self.actions[:] = np.clip(actions, -c.action_clip, c.action_clip)
         self.last_joint_vel[:] = self.joint_vel
         self.prev_joint_pos[:] = self.joint_pos
-        self._assist()
+        self.assist.apply(self)
         self.sim.step(self._control_sequence())
         self.episode_step += 1
         self.common_step += 1
@@ -426,35 +422,6 @@ class LeggedTask:
         """(N, 3) world direction the trunk's x axis should point along when the
         robot stands on its rear legs; tasks that stand declare it (LeggedConfig.assist)."""
         raise NotImplementedError
-
-    @property
-    def _assist_on(self) -> bool:
-        return bool(self.cfg.assist.kp or self.cfg.assist.kd) and not self.cfg.eval_mode
-
-    def _adapt_assist(self, ids: np.ndarray) -> None:
-        """AssistConfig's rule, given the envs whose episodes end now."""
-        a = self.cfg.assist
-        self._assist_ended += [len(ids), float(np.sum(self.episode_step[ids]))]
-        if self.common_step % a.every_steps or self._assist_ended[0] == 0:
-            return
-        share = self._assist_ended[1] / self._assist_ended[0] / self.max_episode_length
-        if share > a.lower_above:
-            self.assist_scale = max(0.0, self.assist_scale - a.step)
-        elif share < a.raise_below:
-            self.assist_scale = min(1.0, self.assist_scale + a.step)
-        self._assist_ended[:] = 0.0
-
-    def _assist(self) -> None:
-        """LeggedConfig.assist: the trunk torque for the coming control step (world frame)."""
-        if not self._assist_on:
-            return
-        a = self.cfg.assist
-        u = self.upright_direction()
-        tilt = np.cross(self.body_x, u)  # about the axis that turns x toward u; |.| = sin(angle)
-        w = rot.rotate(self.base_quat, self.base_ang_vel)
-        w_tilt = w - np.sum(w * u, axis=1, keepdims=True) * u
-        near = np.sum(self.body_x * u, axis=1, keepdims=True) > a.gate_cos
-        self.sim.xfrc_applied[:, self.base_id, 3:6] = near * self.assist_scale * (a.kp * tilt - a.kd * w_tilt)
 
     def pre_reward_update(self) -> None:
         """Per-step task bookkeeping before rewards (commands, object state)."""
@@ -531,45 +498,13 @@ class LeggedTask:
             if self._curriculum_on and self.common_step % rc.every_steps == 0 and episode_reward > rc.threshold:
                 self.curriculum_scale = min(1.0, self.curriculum_scale + rc.step)
             log["curriculum/negative_reward_scale"] = self.curriculum_scale
-            if self._assist_on:
-                log["curriculum/assist_scale"] = self.assist_scale
-        if self._assist_on:
-            self._adapt_assist(ids)
+            if self.assist.on:
+                log["curriculum/assist_scale"] = self.assist.scale
+        if self.assist.on:
+            self.assist.adapt(self, ids)
         self.reset(ids)
-        self._restart_from_standing(ids)
+        restart_from_standing(self, ids)
         return log
-
-    def _restart_from_standing(self, ids: np.ndarray) -> None:
-        """LeggedConfig.restart_from_standing: some of the just-reset envs `ids`
-        become copies of random envs that are past their first steps and stand
-        up; each keeps its own physical parameters and draws its own commands."""
-        share = self.cfg.restart_from_standing
-        if share <= 0 or self.cfg.eval_mode or len(ids) == 0:
-            return
-        candidates = (self.episode_step > self.cfg.allow_contact_steps) & (self.body_x[:, 2] > STANDING_BODY_X_Z)
-        candidates[ids] = False
-        pool = np.flatnonzero(candidates)
-        dst = ids[self.rng.random(len(ids)) < share]
-        if len(pool) == 0 or len(dst) == 0:
-            return
-        src = pool[self.rng.integers(len(pool), size=len(dst))]
-        self.sim.set_state(dst, self.sim.qpos[src].copy(), self.sim.qvel[src].copy())
-        for name in (
-            "actions",
-            "last_actions",
-            "older_actions",
-            "last_joint_vel",
-            "prev_joint_pos",
-            "first_foot_pos",
-            "start_pos",
-            "history",
-        ):
-            getattr(self, name)[dst] = getattr(self, name)[src]
-        self.episode_step[dst] = self.episode_step[src]
-        self.gait_index[dst] = self.gait_index[src]
-        self._refresh()
-        self.reset_task(dst)  # commands relative to the copied heading
-        self.restarted[dst] = True
 
     def update_curricula(self, ids: np.ndarray, log: dict) -> None:
         """Task curricula, given the envs about to reset (before their sums are cleared)."""
@@ -635,13 +570,13 @@ class LeggedTask:
         return {
             "common_step": self.common_step,
             "curriculum_scale": self.curriculum_scale,
-            "assist_scale": self.assist_scale,
+            "assist_scale": self.assist.scale,
         }
 
     def load_training_state(self, state: dict) -> None:
         self.common_step = int(state["common_step"])
         self.curriculum_scale = float(state["curriculum_scale"])
-        self.assist_scale = float(state.get("assist_scale", self.assist_scale))  # absent before the assist existed
+        self.assist.scale = float(state.get("assist_scale", self.assist.scale))  # absent before the assist existed
 
 
 def add_floor(spec: mujoco.MjSpec, friction: float = 1.0) -> None:

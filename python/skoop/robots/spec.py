@@ -77,7 +77,7 @@ class RobotSpec:
         return JointSymmetry.from_names(self.joint_names, self.negated)
 
     def pose(self, by_kind: Mapping[str, float]) -> np.ndarray:
-        """Joint angles in joint order from angles per joint kind."""
+        """Values in joint order from values per joint kind (joint angles, torque limits)."""
         return np.array([by_kind[k] for _ in self.legs for k in self.joint_kinds])
 
     @property

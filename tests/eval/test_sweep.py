@@ -11,7 +11,7 @@ import pytest
 from skoop.cli import main
 from skoop.rl.train import checkpointed_iterations, load_config
 
-from ..processes import ignore_sigint
+from ..processes import default_sigint, ignore_sigint
 from ..rl.tiny import TINY
 
 
@@ -118,8 +118,8 @@ def test_stopping_checkpoints_the_running_jobs(tmp_path, stop):
         str(out),
         *TINY,
     ]
-    background = ignore_sigint if stop == signal.SIGTERM else None
-    sweep = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=background)
+    preexec = ignore_sigint if stop == signal.SIGTERM else default_sigint
+    sweep = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=preexec)
     log = out / "ppo" / "seed0" / "train.log"
     deadline = time.monotonic() + 300
     while not (log.is_file() and "[it " in log.read_text()):

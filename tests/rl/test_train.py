@@ -16,7 +16,7 @@ from skoop.rl.config import VARIANTS, apply_overrides, default_config
 from skoop.rl.runner import SkoopRunner, rsl_rl_config
 from skoop.rl.train import EXIT_DIVERGED, EXIT_INTERRUPTED, build, latest_checkpoint, load_config, train
 
-from ..processes import ignore_sigint
+from ..processes import default_sigint, ignore_sigint
 from .tiny import TINY
 
 
@@ -175,7 +175,7 @@ def test_kill_and_resume(tmp_path, stop):
         stderr=subprocess.STDOUT,
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        preexec_fn=ignore_sigint if background else None,
+        preexec_fn=ignore_sigint if background else default_sigint,
     )
     lines = []
     for line in proc.stdout:

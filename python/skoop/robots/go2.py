@@ -17,7 +17,7 @@ centre of mass and inertia, in x for the rear legs (as the source has them).
 Two source figures that would break the mirror are replaced: the trunk's
 products of inertia Ixy (1.2e-4) and Iyz (-3.1e-5 kg m^2, against 0.024 to
 0.107 on the diagonal) are 0, and the right calves' collision shapes are the
-left ones mirrored (the source's differ by 1 mm). Joint axes are the source's
+left ones mirrored (the source's differ by 1-2 mm). Joint axes are the source's
 (hip +x, thigh and knee +y), so a standing leg is thigh 0.9, knee -1.8 rad
 (its "home" keyframe) where the Cyberdog 2's is -45 deg, +70 deg: the tasks
 take both from the spec.
@@ -33,7 +33,8 @@ from skoop.robots import cyberdog2
 from skoop.robots.mjcf import actuators, num, sensors, vec
 from skoop.robots.spec import RobotSpec
 
-# --- published figures (front-left leg); inertia tensors as ixx iyy izz ixy ixz iyz about the COM
+# --- published figures (front-left leg); inertia tensors as ixx iyy izz ixy ixz iyz about the COM:
+# the source's principal moments and axes written out as full tensors (rounded to 4-5 digits)
 M_TRUNK = 6.921
 TRUNK_COM = (0.021112, 0.0, -0.005366)
 TRUNK_I = (0.02448, 0.098077, 0.107, 0.0, 0.0014849, 0.0)
@@ -83,6 +84,7 @@ GO2 = RobotSpec(
     name="go2",
     mjcf=MJCF,
     default_pose={"hip": 0.0, "thigh": 0.9, "calf": -1.8},
+    # lying down: the Cyberdog 2's sit pose in this robot's joint signs (an estimate; no source gives one)
     sit_pose={"hip": 0.0, "thigh": math.radians(80), "calf": math.radians(-135)},
     kp=KP,
     kd=KD,

@@ -31,7 +31,7 @@ import sys
 from pathlib import Path
 
 from skoop.robots.inertia import add_inertia, box_inertia, cylinder_inertia, point_inertia
-from skoop.robots.mjcf import actuators, num, sensors, vec
+from skoop.robots.mjcf import actuators, collision_defaults, num, sensors, vec
 from skoop.robots.spec import RobotSpec
 
 # --- published figures [spec]
@@ -162,12 +162,7 @@ iterations="10" ls_iterations="10"/>
     <default class="calf">
       <joint axis="0 -1 0" range="{vec(*CALF_LIMITS)}"/>
     </default>
-    <default class="collision">
-      <geom contype="2" conaffinity="1" condim="3" friction="1 0.005 0.0001" rgba="0.75 0.55 0.2 1"/>
-      <default class="foot">
-        <geom type="sphere" size="{num(R_FOOT)}" rgba="0.1 0.1 0.1 1"/>
-      </default>
-    </default>
+{collision_defaults(R_FOOT, "0.75 0.55 0.2 1")}
   </default>
   <worldbody>
     <body name="base" pos="0 0 0.3">

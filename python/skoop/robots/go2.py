@@ -30,7 +30,7 @@ import sys
 from pathlib import Path
 
 from skoop.robots import cyberdog2
-from skoop.robots.mjcf import actuators, num, sensors, vec
+from skoop.robots.mjcf import actuators, collision_defaults, num, sensors, vec
 from skoop.robots.spec import RobotSpec
 
 # --- published figures (front-left leg); inertia tensors as ixx iyy izz ixy ixz iyz about the COM:
@@ -173,12 +173,7 @@ iterations="10" ls_iterations="10"/>
       <joint axis="0 1 0" range="{vec(*CALF_LIMITS)}"/>
       <position forcerange="{vec(-EFFORT["calf"], EFFORT["calf"])}"/>
     </default>
-    <default class="collision">
-      <geom contype="2" conaffinity="1" condim="3" friction="1 0.005 0.0001" rgba="0.35 0.38 0.45 1"/>
-      <default class="foot">
-        <geom type="sphere" size="{num(R_FOOT)}" rgba="0.1 0.1 0.1 1"/>
-      </default>
-    </default>
+{collision_defaults(R_FOOT, "0.35 0.38 0.45 1")}
   </default>
   <worldbody>
     <body name="base" pos="0 0 0.4">

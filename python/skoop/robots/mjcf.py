@@ -1,5 +1,6 @@
-"""Text pieces every robot module writes into its MJCF: number formatting and
-the actuator and sensor blocks that RobotSpec.check asks for."""
+"""Text pieces every robot module writes into its MJCF: number formatting, the
+collision defaults, and the actuator and sensor blocks that RobotSpec.check
+asks for."""
 
 from __future__ import annotations
 
@@ -15,6 +16,18 @@ def num(x: float) -> str:
 
 def vec(*xs: float) -> str:
     return " ".join(num(x) for x in xs)
+
+
+def collision_defaults(foot_radius: float, rgba: str) -> str:
+    """The default classes of the robot's geoms: "collision" touches the terrain
+    only (contype 2, conaffinity 1; terrain and doors use 1 and 2, so robot
+    geoms never collide with each other), and its "foot" sphere."""
+    return f"""    <default class="collision">
+      <geom contype="2" conaffinity="1" condim="3" friction="1 0.005 0.0001" rgba="{rgba}"/>
+      <default class="foot">
+        <geom type="sphere" size="{num(foot_radius)}" rgba="0.1 0.1 0.1 1"/>
+      </default>
+    </default>"""
 
 
 def actuators(robot: RobotSpec, classes: Mapping[str, str] | None = None) -> str:

@@ -1,5 +1,5 @@
-"""The Cyberdog 2 model: the published figures are in it and it stands
-(tests/robots/test_robots.py checks what every robot must satisfy)."""
+"""The Cyberdog 2 model: the published figures are in it (tests/robots/test_robots.py
+checks what every robot must satisfy, its stance among them)."""
 
 import mujoco
 import numpy as np
@@ -7,15 +7,11 @@ import pytest
 
 from skoop.robots import CYBERDOG2, get_robot
 
-
-def model():
-    spec = CYBERDOG2.spec()
-    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=1, conaffinity=2)
-    return spec.compile()
+from .scene import model
 
 
 def test_published_figures():
-    m = model()
+    m = model(CYBERDOG2)
     assert sum(m.body_mass) == pytest.approx(8.76, abs=0.01)  # 4.03 + 4 x (0.354 + 0.482 + 0.116 + 0.06 + 3 x 0.0567)
     names = [m.joint(i).name for i in range(1, m.njnt)]
     assert names == list(CYBERDOG2.joint_names)
@@ -32,22 +28,6 @@ def test_published_figures():
     assert np.all(m.dof_armature[6:] == 0.005)
     assert np.all(m.actuator_gainprm[:, 0] == 30) and np.all(m.actuator_biasprm[:, 2] == -3)
     np.testing.assert_allclose(m.actuator_forcerange, np.tile([-12, 12], (12, 1)))
-
-
-def test_it_stands_in_the_default_pose():
-    m = model()
-    d = mujoco.MjData(m)
-    q = CYBERDOG2.pose(CYBERDOG2.default_pose)
-    d.qpos[:7] = [0, 0, 0.27, 1, 0, 0, 0]
-    d.qpos[7:] = q
-    d.ctrl[:] = q
-    for _ in range(400):  # 2 s
-        mujoco.mj_step(m, d)
-    assert 0.22 < d.qpos[2] < 0.28
-    up = np.zeros(9)
-    mujoco.mju_quat2Mat(up, d.qpos[3:7])
-    assert up[8] > 0.99, "the base stays level"
-    assert np.abs(d.qvel).max() < 0.05, "and comes to rest"
 
 
 def test_unknown_robot_and_broken_models():

@@ -1,22 +1,17 @@
-"""The Unitree Go2 model: its published figures are in it, it stands, and the
-tasks' heights follow its size."""
+"""The Unitree Go2 model: its published figures are in it and the tasks' heights
+follow its size (tests/robots/test_robots.py checks its stance)."""
 
-import mujoco
 import numpy as np
 import pytest
 
 from skoop.robots import CYBERDOG2, GO2, get_robot
 from skoop.robots import go2 as g2
 
-
-def model():
-    spec = GO2.spec()
-    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=1, conaffinity=2)
-    return spec.compile()
+from .scene import model
 
 
 def test_published_figures():
-    m = model()
+    m = model(GO2)
     assert get_robot("go2") is GO2
     assert sum(m.body_mass) == pytest.approx(6.921 + 4 * (0.678 + 1.152 + 0.241352))
     assert [m.actuator(i).name for i in range(m.nu)] == list(GO2.joint_names)
@@ -43,22 +38,6 @@ def test_published_figures():
 def _tensor(i):
     ixx, iyy, izz, ixy, ixz, iyz = i
     return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-
-
-def test_it_stands_in_the_default_pose():
-    m = model()
-    d = mujoco.MjData(m)
-    q = GO2.pose(GO2.default_pose)
-    d.qpos[:7] = [0, 0, 0.35, 1, 0, 0, 0]
-    d.qpos[7:] = q
-    d.ctrl[:] = q
-    for _ in range(600):  # 3 s
-        mujoco.mj_step(m, d)
-    assert 0.15 < d.qpos[2] < 0.3
-    up = np.zeros(9)
-    mujoco.mju_quat2Mat(up, d.qpos[3:7])
-    assert up[8] > 0.98, "the base stays near level (Kp 20 lets the 15 kg trunk sag)"
-    assert np.abs(d.qvel).max() < 0.05, "and comes to rest"
 
 
 def test_upright_heights_scale_with_the_rear_leg():

@@ -8,16 +8,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from skoop.robots import ROBOTS, RobotSpec
+from skoop.robots import ROBOTS
+
+from .scene import model
 
 ROBOT_SPECS = list(ROBOTS.values())
 FLIP = np.diag([1.0, -1.0, 1.0])
-
-
-def model(robot: RobotSpec) -> mujoco.MjModel:
-    spec = robot.spec()
-    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=1, conaffinity=2)
-    return spec.compile()
 
 
 def inertia_tensor(m: mujoco.MjModel, body: int) -> np.ndarray:
@@ -82,3 +78,29 @@ def test_torque_limits_match_the_actuators(robot):
     np.testing.assert_array_equal(m.actuator_forcerange[:, 1], robot.joint_torque_limits)
     np.testing.assert_array_equal(m.actuator_forcerange[:, 0], -robot.joint_torque_limits)
     assert np.all(m.actuator_gainprm[:, 0] == robot.kp) and np.all(m.actuator_biasprm[:, 2] == -robot.kd)
+
+
+#: per robot: start height (m), where the base settles (m), the least cos of its tilt, and
+#: physics steps to settle (the Go2's Kp 20 lets its 15 kg trunk sag and tilt a little)
+STANCES = {
+    "cyberdog2": (0.27, (0.22, 0.28), 0.99, 400),
+    "go2": (0.35, (0.15, 0.3), 0.98, 600),
+}
+
+
+@pytest.mark.parametrize("robot", ROBOT_SPECS, ids=lambda r: r.name)
+def test_it_stands_in_the_default_pose(robot):
+    start, (low, high), level, steps = STANCES[robot.name]
+    m = model(robot)
+    d = mujoco.MjData(m)
+    q = robot.pose(robot.default_pose)
+    d.qpos[:7] = [0, 0, start, 1, 0, 0, 0]
+    d.qpos[7:] = q
+    d.ctrl[:] = q
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+    assert low < d.qpos[2] < high
+    up = np.zeros(9)
+    mujoco.mju_quat2Mat(up, d.qpos[3:7])
+    assert up[8] > level, "the base stays level"
+    assert np.abs(d.qvel).max() < 0.05, "and comes to rest"

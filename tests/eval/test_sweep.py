@@ -15,9 +15,14 @@ from ..processes import default_sigint, ignore_sigint
 from ..rl.tiny import TINY
 
 
+def sweep_args(out, *extra, algos="ppo", seeds="0"):
+    """`skoop sweep` of stand-dance into `out`, then `extra` flags and settings."""
+    return ["sweep", "--task", "stand-dance", "--algos", algos, "--seeds", seeds, "--out", str(out), *extra]
+
+
 def test_sweep_runs_resumes_and_skips(tmp_path, capsys):
     out = tmp_path / "sweep"
-    args = ["sweep", "--task", "stand-dance", "--algos", "ppo,skoop", "--seeds", "3", "--jobs", "2", "--out", str(out)]
+    args = sweep_args(out, "--jobs", "2", algos="ppo,skoop", seeds="3")
     assert main(args + ["--iterations", "1", *TINY]) == 0
     runs = [out / "ppo" / "seed3", out / "skoop" / "seed3"]
     assert [checkpointed_iterations(r) for r in runs] == [1, 1]
@@ -37,54 +42,18 @@ def test_sweep_runs_resumes_and_skips(tmp_path, capsys):
 def test_a_failing_run_fails_the_sweep(tmp_path, capsys):
     # a setting that parses but cannot run: the child refuses it (its rollout storage would not fit)
     out = tmp_path / "sweep"
-    assert (
-        main(
-            [
-                "sweep",
-                "--task",
-                "stand-dance",
-                "--algos",
-                "ppo",
-                "--seeds",
-                "0",
-                "--iterations",
-                "1",
-                "--out",
-                str(out),
-                *TINY,
-                "ppo.num_steps_per_env=100000000",
-            ]
-        )
-        == 1
-    )
+    assert main(sweep_args(out, "--iterations", "1", *TINY, "ppo.num_steps_per_env=100000000")) == 1
     assert "FAILED" in capsys.readouterr().out
 
 
 def test_a_bad_setting_is_refused_before_any_run_starts(tmp_path, capsys):
     out = tmp_path / "sweep"
-    assert (
-        main(
-            [
-                "sweep",
-                "--task",
-                "stand-dance",
-                "--algos",
-                "ppo",
-                "--seeds",
-                "0",
-                "--out",
-                str(out),
-                *TINY,
-                "ppo.learning_rate=oops",
-            ]
-        )
-        == 2
-    )
+    assert main(sweep_args(out, *TINY, "ppo.learning_rate=oops")) == 2
     assert "ppo.learning_rate must be float" in capsys.readouterr().err and not out.exists()
 
 
 def test_unknown_variant(tmp_path, capsys):
-    assert main(["sweep", "--task", "stand-dance", "--algos", "ppo,sac", "--seeds", "0", "--out", str(tmp_path)]) == 2
+    assert main(sweep_args(tmp_path, algos="ppo,sac")) == 2
     assert "unknown variants ['sac']" in capsys.readouterr().err
 
 
@@ -93,7 +62,7 @@ def test_a_directory_of_another_run_is_refused(runs, tmp_path, capsys):
     other = runs["walk-slope"]  # a ppo run of walk-slope, seed 0
     (out / "ppo").mkdir(parents=True)
     (out / "ppo" / "seed0").symlink_to(other)
-    assert main(["sweep", "--task", "stand-dance", "--algos", "ppo", "--seeds", "0", "--out", str(out)]) == 2
+    assert main(sweep_args(out)) == 2
     assert "holds a run of walk-slope/ppo/seed 0" in capsys.readouterr().err
 
 
@@ -101,23 +70,7 @@ def test_a_directory_of_another_run_is_refused(runs, tmp_path, capsys):
 def test_stopping_checkpoints_the_running_jobs(tmp_path, stop):
     """Ctrl-C in a terminal, or `kill` of a background sweep (SIGINT ignored)."""
     out = tmp_path / "sweep"
-    cmd = [
-        sys.executable,
-        "-m",
-        "skoop.cli",
-        "sweep",
-        "--task",
-        "stand-dance",
-        "--algos",
-        "ppo",
-        "--seeds",
-        "0",
-        "--iterations",
-        "100000",
-        "--out",
-        str(out),
-        *TINY,
-    ]
+    cmd = [sys.executable, "-m", "skoop.cli", *sweep_args(out, "--iterations", "100000", *TINY)]
     preexec = ignore_sigint if stop == signal.SIGTERM else default_sigint
     sweep = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=preexec)
     log = out / "ppo" / "seed0" / "train.log"

@@ -80,11 +80,14 @@ class RobotSpec:
         """Values in joint order from values per joint kind (joint angles, torque limits)."""
         return np.array([by_kind[k] for _ in self.legs for k in self.joint_kinds])
 
-    @property
+    @cached_property
     def joint_torque_limits(self) -> np.ndarray:
-        """Torque limit of each joint, in joint order (N m)."""
+        """Torque limit of each joint, in joint order (N m; read-only: the torque
+        penalty reads it every step)."""
         t = self.torque_limit
-        return self.pose(t) if isinstance(t, Mapping) else np.full(self.num_joints, float(t))
+        limits = self.pose(t) if isinstance(t, Mapping) else np.full(self.num_joints, float(t))
+        limits.flags.writeable = False
+        return limits
 
     @property
     def front_legs(self) -> tuple[str, ...]:

@@ -59,6 +59,9 @@ class RobotSpec:
     action_scale: float = 0.25
     foot_radius: float = 0.019
     upright: UprightHeights = field(default_factory=UprightHeights)
+    _body_groups: dict[tuple[str, ...], tuple[str, ...]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
     #: joint kinds each reflection negates (see JointSymmetry.from_names)
     negated: Mapping[str, tuple[str, ...]] = field(
         default_factory=lambda: {"sagittal": ("hip",), "transversal": ("thigh", "calf")}
@@ -99,7 +102,13 @@ class RobotSpec:
 
     def bodies(self, *groups: str) -> tuple[str, ...]:
         """Body names of groups, in the order given: "base", a link of every
-        leg ("thigh"), or of the front or rear legs only ("front foot")."""
+        leg ("thigh"), or of the front or rear legs only ("front foot").
+        Remembered per spec: task terminations ask for them every env step."""
+        if groups not in self._body_groups:
+            self._body_groups[groups] = self._resolve_bodies(groups)
+        return self._body_groups[groups]
+
+    def _resolve_bodies(self, groups: tuple[str, ...]) -> tuple[str, ...]:
         names: list[str] = []
         for group in groups:
             words = group.split()

@@ -8,7 +8,8 @@ everything else happens here, vectorised over all envs. The settings are in
 ``envs/config.py``, the shared reward and termination terms in
 ``envs/rewards.py`` and ``envs/terminations.py``, the randomised physics in
 ``envs/randomization.py``, the mirror image of a whole env state (for the
-symmetry check) in ``envs/mirroring.py``.
+symmetry check) in ``envs/mirroring.py``, the CPU training aids in
+``envs/training_aids.py``.
 """
 
 from __future__ import annotations
@@ -21,9 +22,7 @@ import mujoco
 import numpy as np
 
 from skoop.envs import rotations as rot
-from skoop.envs.config import (
-    LeggedConfig,
-)
+from skoop.envs.config import LeggedConfig
 from skoop.envs.randomization import PhysicalParameters, uniform_or_midpoint
 from skoop.envs.sim import BatchedSim
 from skoop.envs.training_aids import Assist, restart_from_standing

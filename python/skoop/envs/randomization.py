@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from skoop.envs.config import LeggedConfig
+from skoop.envs.mirroring import FLIP_Y
 from skoop.envs.sim import BatchedSim
 
 
@@ -102,7 +103,7 @@ class PhysicalParameters:
         """Make envs `dst`'s parameters the sagittal mirror of envs `src`'s."""
         for scalar in (self.friction, self.restitution, self.added_mass):
             scalar[dst] = scalar[src]
-        self.com_offset[dst] = self.com_offset[src] * np.array([1.0, -1.0, 1.0])
+        self.com_offset[dst] = self.com_offset[src] * FLIP_Y
         for per_joint in (self.joint_friction, self.joint_damping):
             per_joint[dst] = per_joint[src][:, joint_perm]
         self.link_mass_offset[dst] = self.link_mass_offset[src][:, body_perm]

@@ -20,6 +20,7 @@ from skoop.envs import rewards as R
 from skoop.envs import terminations as T
 from skoop.envs.config import LeggedConfig, PenaltyWeights, RewardCurriculumConfig
 from skoop.envs.legged import LeggedTask, ObsTerm, add_floor
+from skoop.envs.mirroring import FLIP_Y
 from skoop.robots.inertia import box_inertia
 from skoop.symmetry import Custom, Field, Invariant, Joints, Named, Polar
 
@@ -341,10 +342,9 @@ class PushDoor(LeggedTask):
     # --- mirroring
 
     def mirror_task_state(self, src: np.ndarray, dst: np.ndarray) -> None:
-        flip = np.array([1.0, -1.0, 1.0])
         self.side_left[dst] = ~self.side_left[src]
         for name in ("door_root", "door_corner", "door_normal"):
-            getattr(self, name)[dst] = getattr(self, name)[src] * flip
+            getattr(self, name)[dst] = getattr(self, name)[src] * FLIP_Y  # points of the env frame and a polar vector
         self.first_open_step[dst] = self.first_open_step[src]
         for name in ("door_density", "hinge_friction", "hinge_damping"):
             getattr(self, name)[dst] = getattr(self, name)[src]

@@ -263,6 +263,9 @@ class LeggedTask:
         self.termination_last: dict[str, np.ndarray] = {}  # the termination terms of the last step
         self.common_step = 0
         self.curriculum_scale = self.cfg.reward_curriculum.initial if self._curriculum_on else 1.0
+        #: sums a curriculum's statistics over every process that steps a slice of
+        #: the run's envs (skoop.distributed.RankSum); alone, the envs are all here
+        self.rank_sum: Callable[[np.ndarray], np.ndarray] = np.asarray
         self.kp_factor = np.ones((n, nj))
         self.kd_factor = np.ones((n, nj))
         self.push_interval = max(1, int(round(self.cfg.randomization.push_interval_s / self.dt)))
@@ -492,10 +495,15 @@ class LeggedTask:
                 if fresh.any():
                     # the task's own measure: episodes that began lying down, as evaluation's do
                     log["episode/length_normal_start"] = float(np.mean(self.episode_step[ids][fresh]))
-            self.update_curricula(ids, log)
-            rc = self.cfg.reward_curriculum
-            if self._curriculum_on and self.common_step % rc.every_steps == 0 and episode_reward > rc.threshold:
+        # the curricula decide from the envs of every rank, so on every rank at
+        # the same steps, whether or not any of its own envs reset
+        self.update_curricula(ids, log)
+        rc = self.cfg.reward_curriculum
+        if self._curriculum_on and self.common_step % rc.every_steps == 0:
+            total, count = self.rank_sum(np.array([np.sum(self.episode_reward[ids]), len(ids)]))
+            if count > 0 and total / count > rc.threshold:
                 self.curriculum_scale = min(1.0, self.curriculum_scale + rc.step)
+        if len(ids):
             log["curriculum/negative_reward_scale"] = self.curriculum_scale
             if self.assist.on:
                 log["curriculum/assist_scale"] = self.assist.scale
@@ -506,7 +514,13 @@ class LeggedTask:
         return log
 
     def update_curricula(self, ids: np.ndarray, log: dict) -> None:
-        """Task curricula, given the envs about to reset (before their sums are cleared)."""
+        """Task curricula, given the envs about to reset (before their sums are
+        cleared). Called at every step, `ids` possibly empty: a decision over all
+        envs sums its statistics with `rank_sum` on every rank at the same steps."""
+
+    #: the entries of training_state() that hold one value per env (gathered
+    #: from the ranks into a checkpoint, sliced again on resume)
+    per_env_state: tuple[str, ...] = ()
 
     def _push(self) -> None:
         """Every push interval, a random change of the base's horizontal velocity

@@ -49,9 +49,12 @@ class Assist:
         """AssistConfig's rule, given the envs whose episodes end now."""
         a = self.cfg
         self._ended += [len(ids), float(np.sum(task.episode_step[ids]))]
-        if task.common_step % a.every_steps or self._ended[0] == 0:
+        if task.common_step % a.every_steps:
             return
-        share = self._ended[1] / self._ended[0] / task.max_episode_length
+        ended = task.rank_sum(self._ended)  # the episodes of every rank's envs
+        if ended[0] == 0:
+            return
+        share = ended[1] / ended[0] / task.max_episode_length
         if share > a.lower_above:
             self.scale = max(0.0, self.scale - a.step)
         elif share < a.raise_below:

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from skoop.distributed import merged_summaries
 from skoop.symmetry import Rep, SymmetryError
 
 
@@ -36,6 +37,9 @@ class RunningNormalizer(nn.Module):
                 raise SymmetryError("a symmetric normaliser needs a signed-permutation representation")
         self.symmetry = symmetry
         self.eps = eps
+        # the process group whose ranks' staged states merge at each commit
+        # (skoop.distributed); None in a one-process run
+        self.group: object | None = None
         self.register_buffer("count", torch.zeros((), dtype=torch.float64))
         self.register_buffer("mean", torch.zeros(dim, dtype=torch.float64))
         self.register_buffer("m2", torch.zeros(dim, dtype=torch.float64))  # sum of squared deviations
@@ -62,10 +66,14 @@ class RunningNormalizer(nn.Module):
 
     @torch.no_grad()
     def commit(self) -> None:
-        """Merge the staged data into the statistics in use."""
+        """Merge the staged data into the statistics in use; with a process
+        group, every rank's staged data (the ranks stage equal counts at the
+        same steps, so they all take part or none)."""
         n, staged_mean, staged_m2 = self._staged
         if n == 0:
             return
+        if self.group is not None:
+            n, staged_mean, staged_m2 = merged_summaries(n, staged_mean, staged_m2, self.group, _merged)
 
         def as_buffer(a):
             return torch.as_tensor(a, dtype=torch.float64, device=self.mean.device)

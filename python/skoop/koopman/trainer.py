@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from skoop import _native
+from skoop.distributed import all_ranks, average_gradients
 from skoop.koopman.config import KoopmanConfig
 from skoop.koopman.losses import window_losses
 from skoop.koopman.model import KoopmanModel, build_model
@@ -68,6 +69,14 @@ class KoopmanTrainer:
         )
         self.rng = np.random.default_rng(cfg.seed)
         self.updates = 0  # minibatch steps taken
+        self.group: object | None = None  # see distribute()
+
+    def distribute(self, group: object) -> None:
+        """Train as one of the ranks of `group` (skoop.distributed): every
+        minibatch's gradients averaged over the ranks, the normaliser's staged
+        states merged, readiness agreed. The replay stays this rank's own."""
+        self.group = group
+        self.normalizer.group = group
 
     @property
     def latent_dim(self) -> int:
@@ -81,6 +90,12 @@ class KoopmanTrainer:
     def ready(self) -> bool:
         """Whether the replay holds enough windows for a minibatch (warm-up done)."""
         return len(self.replay) >= self.cfg.batch_size
+
+    def ready_everywhere(self) -> bool:
+        """:attr:`ready` on every rank (the minibatches are collective)."""
+        if self.group is None:
+            return self.ready
+        return all_ranks(self.ready, self.group)
 
     @property
     def replay_full(self) -> bool:
@@ -128,10 +143,12 @@ class KoopmanTrainer:
             states = self.normalizer(self._tensor(batch["states"]))
             losses = window_losses(self.model, states, self._tensor(batch["actions"]), self.cfg.loss)
             loss = (self._tensor(batch["weights"]) * losses.total).mean()
-            if not torch.isfinite(loss):
-                raise FloatingPointError(f"Koopman loss became {loss.item()} at update {self.updates}")
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            if self.group is not None:
+                loss = average_gradients(self.model.parameters(), loss, self.group)
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"Koopman loss became {loss.item()} at update {self.updates}")
             self.optimizer.step()
             self.replay.update_priorities(batch["ids"], losses.total.detach().double().cpu().numpy())
             self.updates += 1

@@ -30,6 +30,7 @@ from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 
 from skoop import _native
+from skoop.distributed import broadcast_state
 from skoop.koopman import KoopmanConfig, KoopmanTrainer
 from skoop.symmetry import Rep
 
@@ -206,9 +207,10 @@ class SkoopPPO(PPO):
         koopman = self.koopman
         assert koopman is not None  # update() calls this with a Koopman model only
         koopman.commit_statistics()
+        ready = koopman.ready_everywhere()
         job = None
         try:
-            if koopman.ready and koopman.cfg.background_update:
+            if ready and koopman.cfg.background_update:
                 job = self._koopman_worker().submit(koopman.update, self.iteration)
             self.critic.stored_latent_is_current = True
             loss_dict, stats_dict = super().update()
@@ -218,11 +220,18 @@ class SkoopPPO(PPO):
                 _join(job)  # even on Ctrl-C: a checkpoint must not catch the Koopman model mid-step
         if job is not None:
             koopman_losses = job.result()  # re-raises what the Koopman update raised
-        elif koopman.ready:
+        elif ready:
             koopman_losses = koopman.update(self.iteration)
         else:
             koopman_losses = {}
         return loss_dict, stats_dict, koopman_losses
+
+    def broadcast_parameters(self) -> None:
+        """Rank 0's actor, critic and (here) Koopman model and normaliser on every rank."""
+        super().broadcast_parameters()
+        if self.koopman is not None:
+            broadcast_state(self.koopman.model)
+            broadcast_state(self.koopman.normalizer)
 
     def _koopman_worker(self) -> ThreadPoolExecutor:
         if getattr(self, "_worker", None) is None:

@@ -17,9 +17,12 @@ from typing import Any, BinaryIO
 
 import numpy as np
 import torch
+import torch.distributed as dist
 from rsl_rl.runners import OnPolicyRunner
 from rsl_rl.utils.logger import Logger
 
+from skoop import distributed
+from skoop.distributed import StopRequest, World
 from skoop.envs import LeggedTask, RslRlVecEnv
 from skoop.nn import EquivariantNetwork, std_orbits
 from skoop.rl.config import TrainConfig
@@ -210,19 +213,42 @@ class ProgressLogger(Logger):
         self.phase_seconds["learn"].append(kw["learn_time"])
         with contextlib.redirect_stdout(io.StringIO()):
             super().log(**kw)
-        self.report(kw)
+        if self.writer is not None:  # rank 0 reports, as it logs
+            self.report(kw)
 
 
 class SkoopRunner(OnPolicyRunner):
+    """With `world` of several ranks (skoop.distributed), each process runs one
+    of these on its slice of the envs; rank 0 writes logs and checkpoints."""
+
     alg: SkoopPPO
     logger: ProgressLogger
 
-    def __init__(self, env: RslRlVecEnv, train_cfg: dict, log_dir: str | None, device: str, total_iterations: int):
+    def __init__(
+        self,
+        env: RslRlVecEnv,
+        train_cfg: dict,
+        log_dir: str | None,
+        device: str,
+        total_iterations: int,
+        world: World | None = None,
+    ):
+        self.world = world or World()
         super().__init__(env, train_cfg, log_dir, device)
         self.task = env.task
         self.total_iterations = total_iterations
         self.last_good: dict | None = None
         self.iteration_callbacks.append(SkoopRunner._remember_good_state)
+        # a distributed run: stops agreed by all ranks, per-rank state gathered for checkpoints
+        self.stop_request = StopRequest()
+        self._rank_states: list[dict] | None = None
+        self._last_iteration = -1
+        if self.world.distributed:
+            self.task.rank_sum = distributed.RankSum()
+            if self.alg.koopman is not None:
+                # its own group: its minibatches may run on a second thread beside PPO's collectives
+                self.alg.koopman.distribute(dist.new_group())
+            self.iteration_callbacks.append(SkoopRunner._sync_ranks)
         # the logger OnPolicyRunner made, as its subclass (it holds no state yet)
         self.logger = ProgressLogger(
             log_dir=log_dir,
@@ -236,6 +262,30 @@ class SkoopRunner(OnPolicyRunner):
             report=self._report,
         )
 
+    def _configure_multi_gpu(self) -> None:
+        # rsl-rl-lib's own starts NCCL for CUDA devices only; skoop.distributed
+        # has joined the ranks already (Gloo on the CPU), this tells PPO about them
+        w = self.world
+        self.gpu_world_size, self.gpu_global_rank, self.gpu_local_rank = w.size, w.rank, w.local_rank
+        self.is_distributed = w.distributed
+        self.cfg["multi_gpu"] = (
+            {"global_rank": w.rank, "local_rank": w.local_rank, "world_size": w.size} if w.distributed else None
+        )
+        if w.distributed and not dist.is_initialized():
+            raise RuntimeError("a runner of several ranks needs skoop.distributed.start() first")
+
+    def say(self, message: str) -> None:
+        """A progress line, from rank 0 only."""
+        if self.world.main:
+            print(message, flush=True)
+
+    def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
+        start = 0 if self.current_learning_iteration is None else self.current_learning_iteration + 1
+        self._last_iteration = start + num_learning_iterations - 1
+        if self.world.distributed:
+            self._rank_states = distributed.gather_to_main(self._rank_state())
+        super().learn(num_learning_iterations, init_at_random_ep_len)
+
     # --- the Koopman warm-up: fill the replay before the first policy update
 
     def warm_up(self) -> int:
@@ -247,11 +297,12 @@ class SkoopRunner(OnPolicyRunner):
             return 0
         steps = self.cfg["num_steps_per_env"]
         needed = -(-(k.replay.slots_per_env - k.replay.steps_added) // steps)
-        print(
-            f"[skoop] Koopman warm-up: filling the replay ({k.cfg.replay_capacity} env-steps) "
-            f"with {needed} rollout(s) of the initial policy",
-            flush=True,
+        self.say(
+            f"[skoop] Koopman warm-up: filling the replay ({k.cfg.replay_capacity * self.world.size} env-steps) "
+            f"with {needed} rollout(s) of the initial policy"
         )
+        if self.world.distributed:
+            self.alg.broadcast_parameters()  # every rank warms up with the same initial policy
         obs = self.env.get_observations().to(self.device)
         done, start, reported = 0, time.monotonic(), time.monotonic()
         with torch.inference_mode():
@@ -265,19 +316,20 @@ class SkoopRunner(OnPolicyRunner):
                 self.alg.storage.clear()
                 k.commit_statistics()  # as an update would: the next rollout normalises with this one's states in
                 done += 1
+                if self.world.distributed and distributed.any_rank(self.stop_request.requested):
+                    raise KeyboardInterrupt
                 if time.monotonic() - reported > 10:
                     reported = time.monotonic()
-                    print(f"[skoop] Koopman warm-up: {done}/{needed} rollouts, {reported - start:.0f} s", flush=True)
-        if not k.ready:
+                    self.say(f"[skoop] Koopman warm-up: {done}/{needed} rollouts, {reported - start:.0f} s")
+        if not k.ready_everywhere():
             raise RuntimeError(
                 f"Koopman warm-up: the full replay holds {len(k.replay)} windows of {k.cfg.horizon + 1} steps "
                 f"within an episode, fewer than a minibatch of {k.cfg.batch_size}: "
                 "raise koopman.replay_capacity or lower koopman.batch_size"
             )
-        print(
+        self.say(
             f"[skoop] Koopman warm-up: {done} rollout(s) in {time.monotonic() - start:.1f} s, "
-            f"{len(k.replay)} windows in the replay",
-            flush=True,
+            f"{len(k.replay)} windows in the replay" + (" of rank 0" if self.world.distributed else "")
         )
         return done
 
@@ -293,7 +345,8 @@ class SkoopRunner(OnPolicyRunner):
         length = f"{np.mean(lg.length_buffer):6.0f}" if len(lg.length_buffer) else "   n/a"
         koop = kw["loss_dict"].get("koopman_loss")
         koop_s = f" | koopman {koop:.4f}" if koop is not None else ""
-        steps = self.cfg["num_steps_per_env"] * self.env.num_envs / max(kw["collect_time"] + kw["learn_time"], 1e-9)
+        envs = self.env.num_envs * self.world.size
+        steps = self.cfg["num_steps_per_env"] * envs / max(kw["collect_time"] + kw["learn_time"], 1e-9)
         print(
             f"[it {it + 1:>5}/{self.total_iterations}] return {ret_s} | ep len {length} | "
             f"value {kw['loss_dict']['value']:.4f}"
@@ -307,20 +360,56 @@ class SkoopRunner(OnPolicyRunner):
         # its learner state without the replay, for a checkpoint if a later one diverges
         runner.last_good = {"iter": it, "alg": copy.deepcopy(runner.alg.save(include_replay=False))}
 
+    @staticmethod
+    def _sync_ranks(runner: SkoopRunner, it: int, loss_dict: dict, stats_dict: dict) -> None:
+        """Each iteration's end on every rank: a stop asked of any rank stops all
+        of them here; before a checkpoint, rank 0 gathers what differs by rank."""
+        stop = distributed.any_rank(runner.stop_request.requested)
+        if stop or it % runner.cfg["save_interval"] == 0 or it == runner._last_iteration:
+            runner._rank_states = distributed.gather_to_main(runner._rank_state())
+        if stop:
+            raise KeyboardInterrupt
+
+    def _rng_state(self) -> dict:
+        return {
+            "torch": torch.get_rng_state(),
+            "torch_cuda": self._cuda_rng_state(),
+            "numpy_task": self.task.rng.bit_generator.state,
+        }
+
+    def _rank_state(self) -> dict:
+        """What this rank alone holds: RNG states, its envs' part of the task's
+        state, its Koopman replay and sampler."""
+        k, task_state = self.alg.koopman, self.task.training_state()
+        return {
+            "rng": self._rng_state(),
+            "env": {key: task_state[key] for key in self.task.per_env_state},
+            "koopman": None
+            if k is None
+            else {"rng": k.rng.bit_generator.state, "replay": k.replay.state_dict() if k.cfg.save_replay else None},
+        }
+
     # --- checkpoints
 
     def checkpoint(self, alg_state: dict | None = None, iteration: int | None = None) -> dict:
-        return {
+        state = {
             "format": CHECKPOINT_FORMAT,
             "alg": self.alg.save() if alg_state is None else alg_state,
             "iter": self.current_learning_iteration if iteration is None else iteration,
             "task": self.task.training_state(),
-            "rng": {
-                "torch": torch.get_rng_state(),
-                "torch_cuda": self._cuda_rng_state(),
-                "numpy_task": self.task.rng.bit_generator.state,
-            },
+            "rng": self._rng_state(),
         }
+        if self.world.distributed:
+            # the learner is the same on every rank; the rest as one process with all the envs would hold it
+            state["world_size"] = self.world.size
+            if state["alg"].get("koopman") is not None:
+                state["alg"] = {**state["alg"], "koopman": {**state["alg"]["koopman"], "replay": None}}
+            ranks = self._rank_states
+            assert ranks is not None  # learn() gathers them before the first iteration
+            for key in self.task.per_env_state:
+                state["task"][key] = np.concatenate([r["env"][key] for r in ranks])
+            state["ranks"] = [{"rng": r["rng"], "koopman": r["koopman"]} for r in ranks]
+        return state
 
     def _uses_cuda(self) -> bool:
         return torch.device(self.device).type == "cuda"
@@ -341,8 +430,9 @@ class SkoopRunner(OnPolicyRunner):
             self.write_checkpoint(Path(path))
 
     def write_checkpoint(self, path: Path) -> None:
-        """This iteration's checkpoint, then latest.pt naming it."""
-        self._save_as_latest(self.checkpoint(), path)
+        """This iteration's checkpoint, then latest.pt naming it (rank 0 only)."""
+        if self.world.main:
+            self._save_as_latest(self.checkpoint(), path)
 
     @staticmethod
     def _save_as_latest(state: dict, path: Path) -> None:
@@ -356,21 +446,75 @@ class SkoopRunner(OnPolicyRunner):
         # onto the CPU: load_state_dict copies into the device's parameters and
         # moves optimiser state beside them, but leaves Adam's step counters on
         # the CPU (on the GPU they would cost a device wait per parameter per step)
-        state = read_checkpoint(Path(path), map_location or "cpu")
+        if self.world.distributed:  # rank 0 reads it (the others may not see the run directory)
+            state = distributed.main_result(lambda: read_checkpoint(Path(path), map_location or "cpu"))
+        else:
+            state = read_checkpoint(Path(path), map_location or "cpu")
+        alg_state, rng, own = self._rank_view(state)
         with checkpoint_fits(Path(path)):
-            self.alg.load(state["alg"], load_cfg, strict)
+            self.alg.load(alg_state, load_cfg, strict)
         refuse_non_finite(self.alg.actor, Path(path))
         self.current_learning_iteration = state["iter"]
         self.last_good = {"iter": state["iter"], "alg": copy.deepcopy(self.alg.save(include_replay=False))}
-        self.task.load_training_state(state["task"])
+        self.task.load_training_state(self._rank_task_state(state["task"]))
+        if rng is None:
+            # a rank the checkpoint has no state of (another rank count): a stream of its own
+            seed = int(np.random.SeedSequence([self.task.cfg.seed, state["iter"]]).generate_state(1)[0])
+            torch.manual_seed(seed)
+            self.task.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
+            return {}
         # RNG states are CPU byte tensors whatever map_location moved them to
-        torch.set_rng_state(state["rng"]["torch"].cpu())
-        cuda_rng = state["rng"].get("torch_cuda")
+        torch.set_rng_state(rng["torch"].cpu())
+        cuda_rng = rng.get("torch_cuda")
         if cuda_rng is not None and self._uses_cuda():
             # on cuda, PPO's minibatch order and the action noise draw from this
             torch.cuda.set_rng_state(cuda_rng.cpu(), self._cuda_device())
-        self.task.rng.bit_generator.state = state["rng"]["numpy_task"]
+        self.task.rng.bit_generator.state = rng["numpy_task"]
+        if own is not None and self.alg.koopman is not None:
+            self.alg.koopman.rng.bit_generator.state = own["rng"]
         return {}
+
+    def _rank_view(self, state: dict) -> tuple[dict, dict | None, dict | None]:
+        """This rank's part of a checkpoint: the learner state to load, the RNG
+        states (None: none saved for it) and its Koopman sampler state. The rule
+        for another rank count than the checkpoint's (README "Training on several
+        processes"): the learner, the curricula and the per-env task state carry
+        over; rank 0 takes the saved RNG states of rank 0, the others fresh
+        streams; the Koopman replays start empty and refill (its update waits
+        until every rank's holds a minibatch)."""
+        saved_world = int(state.get("world_size", 1))
+        alg = state["alg"]
+        if saved_world == self.world.size and "ranks" in state:
+            mine = state["ranks"][self.world.rank]
+            if alg.get("koopman") is not None and mine["koopman"] is not None:
+                alg = {**alg, "koopman": {**alg["koopman"], "replay": mine["koopman"]["replay"]}}
+            return alg, mine["rng"], mine["koopman"]
+        if saved_world != self.world.size:
+            if alg.get("koopman") is not None and alg["koopman"].get("replay") is not None:
+                self.say(
+                    f"[skoop] the checkpoint's Koopman replay was filled by {saved_world} rank(s), this run has "
+                    f"{self.world.size}: each rank's replay refills from its own envs"
+                )
+                alg = {**alg, "koopman": {**alg["koopman"], "replay": None}}
+            if self.world.distributed and alg.get("koopman") is not None and self.world.rank:
+                # what the run had staged for the normaliser joins once, from rank 0
+                normalizer = dict(alg["koopman"]["normalizer"])
+                normalizer.pop("_extra_state", None)
+                alg = {**alg, "koopman": {**alg["koopman"], "normalizer": normalizer}}
+        return alg, state["rng"] if self.world.main else None, None
+
+    def _rank_task_state(self, task_state: dict) -> dict:
+        """The task's saved state with each per-env entry cut to this rank's slice."""
+        if not self.world.distributed:
+            return task_state
+        n = self.env.num_envs
+        out = dict(task_state)
+        for key in self.task.per_env_state:
+            values = np.asarray(task_state[key])
+            if len(values) != n * self.world.size:
+                raise ValueError(f"the checkpoint's {key} holds {len(values)} envs, this run {n * self.world.size}")
+            out[key] = values[self.world.rank * n : (self.world.rank + 1) * n]
+        return out
 
     def apply_learning_rates(self, cfg: TrainConfig, restart_adaptive: bool) -> None:
         """After loading a checkpoint: the learning rates of `cfg` (config.yaml)
@@ -389,7 +533,9 @@ class SkoopRunner(OnPolicyRunner):
         """The checkpoint at a Ctrl-C. Inside an update, part of its minibatches
         are applied: then the learner of the last finished iteration (kept for
         a divergence) goes in, with the Koopman replay as it is now and the
-        interrupted rollout's states staged for the normaliser."""
+        interrupted rollout's states staged for the normaliser. Rank 0 writes."""
+        if not self.world.main:
+            return
         if not self.alg.mid_update or self.last_good is None:
             self.write_checkpoint(path)
             return
@@ -404,8 +550,8 @@ class SkoopRunner(OnPolicyRunner):
         self._save_as_latest(self.checkpoint(alg, self.last_good["iter"]), path)
 
     def save_last_good(self, path: Path) -> bool:
-        """Write the last finite learner state (from the iteration before a divergence)."""
-        if self.last_good is None:
+        """Write the last finite learner state (from the iteration before a divergence); rank 0 writes."""
+        if self.last_good is None or not self.world.main:
             return False
         atomic_save(self.checkpoint(self.last_good["alg"], self.last_good["iter"]), path)
         return True

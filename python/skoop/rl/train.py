@@ -26,20 +26,22 @@ from pathlib import Path
 import torch
 import yaml
 
+from skoop import distributed
+from skoop.distributed import StopRequest, World
 from skoop.envs import RslRlVecEnv, make_task
 from skoop.rl.config import TrainConfig, from_dict, read_settings, to_dict, validate
 from skoop.rl.runner import SkoopRunner, atomic_write, remove_stale_temporaries, rsl_rl_config
 
-EXIT_INTERRUPTED, EXIT_DIVERGED = 130, 3
+EXIT_INTERRUPTED, EXIT_DIVERGED, EXIT_LOST_RANK = 130, 3, 4
 
 
 def _versions() -> dict:
     out: dict[str, str | bool | None] = {"python": platform.python_version(), "platform": platform.platform()}
-    for dist in ("skoop", "torch", "mujoco", "rsl-rl-lib", "numpy"):
+    for package in ("skoop", "torch", "mujoco", "rsl-rl-lib", "numpy"):
         try:
-            out[dist] = version(dist)
+            out[package] = version(package)
         except PackageNotFoundError:
-            out[dist] = None
+            out[package] = None
     root = source_checkout()
     if root is not None:
         try:
@@ -76,7 +78,10 @@ def default_run_dir(cfg: TrainConfig) -> Path:
     return Path("runs") / cfg.task / cfg.algo / time.strftime("%Y%m%d-%H%M%S")
 
 
-def build(cfg: TrainConfig, run_dir: Path) -> SkoopRunner:
+def build(cfg: TrainConfig, run_dir: Path, world: World | None = None) -> SkoopRunner:
+    """The runner of `cfg`; in a distributed run, `cfg` is this rank's
+    (skoop.distributed.rank_config) and the ranks have joined."""
+    world = world or World()
     torch.set_num_threads(max(1, cfg.torch_threads))
     torch.manual_seed(cfg.seed)
     if cfg.device.startswith("cuda"):
@@ -96,15 +101,14 @@ def build(cfg: TrainConfig, run_dir: Path) -> SkoopRunner:
     check_memory(cfg, task)
     env = RslRlVecEnv(task, device=cfg.device)
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl-lib prints every model's structure
-        runner = SkoopRunner(env, rsl_rl_config(cfg, task), str(run_dir), cfg.device, cfg.iterations)
+        runner = SkoopRunner(env, rsl_rl_config(cfg, task), str(run_dir), cfg.device, cfg.iterations, world)
     checkout = source_checkout()  # rsl-rl stores the git diff of these into the run's git/
     runner.logger.git_status_repos = [str(checkout)] if checkout is not None else []
     n_actor = sum(p.numel() for p in runner.alg.actor.parameters())
     n_critic = sum(p.numel() for p in runner.alg.critic.parameters())
-    print(
+    runner.say(
         f"[skoop] actor {type(runner.alg.actor.mlp).__name__} ({n_actor} parameters), "
-        f"critic {type(runner.alg.critic.mlp).__name__} ({n_critic})",
-        flush=True,
+        f"critic {type(runner.alg.critic.mlp).__name__} ({n_critic})"
     )
     return runner
 
@@ -211,7 +215,29 @@ def terminate_as_interrupt():
 
 @terminate_as_interrupt()
 def train(cfg: TrainConfig, resume: Path | None = None) -> int:
-    """Train (or resume) and return the process exit code."""
+    """Train (or resume) and return the process exit code. Started by torchrun,
+    as one of its ranks (skoop.distributed)."""
+    world = World.from_environment()
+    if not world.distributed:
+        return _train(cfg, resume, world, StopRequest())
+    distributed.start(world, distributed.device_for(world, cfg.device))
+    try:
+        with StopRequest().installed() as stop:
+            return _train(cfg, resume, world, stop)
+    except RuntimeError as e:
+        if not distributed.failed_collective(e):
+            raise
+        # before training began: a rank died or hangs (SKOOP_DIST_TIMEOUT_S)
+        print(f"[skoop] rank {world.rank}: lost the other ranks ({_first_line(e)})", file=sys.stderr, flush=True)
+        return EXIT_LOST_RANK
+    finally:
+        distributed.stop()
+
+
+def _prepare_run_dir(cfg: TrainConfig, resume: Path | None) -> tuple[Path, Path | None, TrainConfig | None]:
+    """Decide the run directory, write config.yaml (and versions.json for a new
+    run); returns (run_dir, resume or None when there is nothing to resume,
+    the configuration the run had before this resume)."""
     run_dir = resume or Path(cfg.run_dir or default_run_dir(cfg))
     if resume is not None and not (run_dir / "latest.pt").exists() and not any(run_dir.glob("model_*.pt")):
         # stopped before its first checkpoint (in the warm-up, say): nothing to lose
@@ -237,25 +263,42 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
     if resume is None:
         versions_text = json.dumps(_versions(), indent=2).encode()
         atomic_write(run_dir / "versions.json", lambda f: _write(f, versions_text))
-    runner = build(cfg, run_dir)
+    return run_dir, resume, previous
+
+
+def _train(cfg: TrainConfig, resume: Path | None, world: World, stop: StopRequest) -> int:
+    if world.distributed:
+        # rank 0 decides and writes; the same decision (or error) on every rank
+        run_dir, resume, previous = distributed.main_result(lambda: _prepare_run_dir(cfg, resume))
+        cfg.run_dir = str(run_dir)
+        cfg.sync_env()
+        rank_cfg = distributed.rank_config(cfg, world)
+    else:
+        run_dir, resume, previous = _prepare_run_dir(cfg, resume)
+        rank_cfg = cfg
+    runner = build(rank_cfg, run_dir, world)
+    runner.stop_request = stop
     if resume is not None:
-        ckpt = latest_checkpoint(run_dir)
+        ckpt = (
+            distributed.main_result(lambda: latest_checkpoint(run_dir))
+            if world.distributed
+            else latest_checkpoint(run_dir)
+        )
         runner.load(str(ckpt))
         assert previous is not None  # read above for a resume
         runner.apply_learning_rates(cfg, restart_adaptive=previous.ppo.learning_rate != cfg.ppo.learning_rate)
-        print(
-            f"[skoop] resumed {run_dir} from {ckpt.name} (iteration {runner.current_learning_iteration + 1} done)",
-            flush=True,
+        runner.say(
+            f"[skoop] resumed {run_dir} from {ckpt.name} (iteration {runner.current_learning_iteration + 1} done)"
         )
     done = 0 if runner.current_learning_iteration is None else runner.current_learning_iteration + 1
     remaining = cfg.iterations - done
-    print(
-        f"[skoop] {cfg.algo} on {cfg.task}: {cfg.num_envs} envs, iterations {done}..{cfg.iterations}, "
-        f"device {cfg.device}, run {run_dir}",
-        flush=True,
+    ranks = f" on {world.size} ranks ({rank_cfg.num_envs} each)" if world.distributed else ""
+    runner.say(
+        f"[skoop] {cfg.algo} on {cfg.task}: {cfg.num_envs} envs{ranks}, iterations {done}..{cfg.iterations}, "
+        f"device {rank_cfg.device}, run {run_dir}"
     )
     if remaining <= 0:
-        print("[skoop] nothing to do: the run has reached its iterations", flush=True)
+        runner.say("[skoop] nothing to do: the run has reached its iterations")
         return 0
     try:
         if done == 0:
@@ -263,6 +306,8 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
         runner.learn(remaining, init_at_random_ep_len=done == 0)
     except KeyboardInterrupt:
         it = runner.current_learning_iteration
+        if not world.main:
+            return EXIT_INTERRUPTED
         if it is not None:
             runner.save_interrupted(run_dir / f"model_{it}.pt")
             print(
@@ -273,14 +318,29 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
         else:
             print("\n[skoop] interrupted before the first iteration finished: nothing saved", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except RuntimeError as e:
+        if not (world.distributed and distributed.failed_collective(e)):
+            raise
+        # another rank died or hangs; the learner here is every rank's, so rank 0 keeps it
+        it, saved = runner.current_learning_iteration, ""
+        if world.main and it is not None:
+            runner.save_interrupted(run_dir / f"model_{it}.pt")
+            saved = f"; checkpoint of iteration {it + 1} in {run_dir}"
+        print(f"[skoop] rank {world.rank}: lost the other ranks ({_first_line(e)}){saved}", file=sys.stderr, flush=True)
+        return EXIT_LOST_RANK
     except FloatingPointError as e:  # SkoopPPO's non-finite update, or the simulation's (SimulationDiverged)
         path = run_dir / "last_good.pt"
         saved = runner.save_last_good(path)
         where = f"the last good state is in {path}" if saved else "no iteration finished, nothing saved"
         print(f"[skoop] stopped: {e}; {where}", file=sys.stderr)
         return EXIT_DIVERGED
-    print(f"[skoop] done: {run_dir}", flush=True)
+    runner.say(f"[skoop] done: {run_dir}")
     return 0
+
+
+def _first_line(e: BaseException) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
 
 
 def _write(f, data: bytes) -> None:

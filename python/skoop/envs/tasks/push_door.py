@@ -336,6 +336,8 @@ class PushDoor(LeggedTask):
         return dv
 
     def update_curricula(self, ids: np.ndarray, log: dict) -> None:
+        if len(ids) == 0:
+            return
         log["episode/success"] = float(np.mean(self.finished["success"]))
         log["episode/door_angle"] = float(np.mean(self.finished["door_angle"]))
 

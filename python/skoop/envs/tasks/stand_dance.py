@@ -141,10 +141,13 @@ class StandDance(LeggedTask):
             return
         w = self.cfg.rewards.tracking_lin_vel
         if w > 0 and "tracking_lin_vel" in self.episode_sums:
-            # per step of a whole episode, as the reference: short episodes do not promote
-            per_step = float(np.mean(self.episode_sums["tracking_lin_vel"][ids])) / self.max_episode_length
-            self.commands.promote(per_step / self.dt, w)
-        log["curriculum/v_x_max"] = self.commands.v_x_range[1]
+            total, count = self.rank_sum(np.array([np.sum(self.episode_sums["tracking_lin_vel"][ids]), len(ids)]))
+            if count > 0:
+                # per step of a whole episode, as the reference: short episodes do not promote
+                per_step = total / count / self.max_episode_length
+                self.commands.promote(per_step / self.dt, w)
+        if len(ids):
+            log["curriculum/v_x_max"] = self.commands.v_x_range[1]
 
     def mirror_task_state(self, src: np.ndarray, dst: np.ndarray) -> None:
         self.commands.mirror(src, dst)

@@ -115,6 +115,8 @@ class WalkSlope(StandDance):
 
     def update_curricula(self, ids: np.ndarray, log: dict) -> None:
         super().update_curricula(ids, log)
+        if len(ids) == 0:  # each env's own level: nothing to decide
+            return
         t = self.cfg.terrain
         if t.curriculum and not self.cfg.eval_mode:
             travelled = np.linalg.norm(self.base_pos[ids, :2] - self.start_pos[ids, :2], axis=1)
@@ -131,6 +133,8 @@ class WalkSlope(StandDance):
         super().mirror_task_state(src, dst)
         self.on_ramp[dst], self.level[dst] = self.on_ramp[src], self.level[src]
         self._place_ramps(dst)
+
+    per_env_state = ("level",)
 
     def training_state(self) -> dict:
         return super().training_state() | {"level": self.level.copy()}

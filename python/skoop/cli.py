@@ -33,7 +33,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         os.environ["RAYON_NUM_THREADS"] = str(args.threads)
     from skoop.bench import common
 
-    suite = importlib.import_module(f"skoop.bench.{args.suite}")  # native, nn, env or train (argparse's choices)
+    suite = importlib.import_module(f"skoop.bench.{args.suite}")  # one of argparse's choices
     sizes = suite.Sizes.quick() if args.quick else suite.Sizes()
     for name in ("robot", "num_envs", "iterations", "device"):  # size options a suite may have
         value = getattr(args, name)
@@ -43,7 +43,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
             raise ValueError(f"--{name.replace('_', '-')} does not apply to the {args.suite} benchmark")
         sizes = dataclasses.replace(sizes, **{name: (value,) if isinstance(getattr(sizes, name), tuple) else value})
     if args.config:
-        if args.suite != "train":
+        if args.suite not in ("train", "ranks"):
             raise ValueError(f"--config does not apply to the {args.suite} benchmark")
         sizes = dataclasses.replace(sizes, preset=tuple(_preset_overrides(Path(args.config))))
     progress = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
@@ -267,9 +267,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks against baselines measured in the same run")
     p.add_argument(
         "suite",
-        choices=["native", "nn", "env", "train"],
+        choices=["native", "nn", "env", "train", "ranks"],
         help="native: the Rust core vs numpy; nn: equivariant vs plain MLPs; env: env steps vs raw physics;"
-        " train: seconds per iteration of ppo, ppo-eqic, skoop",
+        " train: seconds per iteration of ppo, ppo-eqic, skoop; ranks: 2 training ranks vs 1 (one core each)",
     )
     p.add_argument("--quick", action="store_true", help="small sizes (seconds instead of a minute)")
     p.add_argument(
@@ -283,10 +283,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--num-envs",
         type=_at_least(1),
         dest="num_envs",
-        help="native, env, train: the number of envs (train default 256)",
+        help="native, env, train, ranks: the number of envs (train default 256; ranks: per rank, default 128)",
     )
     p.add_argument("--robot", help="env: the robot (default cyberdog2; go2)")
-    p.add_argument("--iterations", type=_at_least(1), help="train: timed rounds (default 6)")
+    p.add_argument(
+        "--iterations", type=_at_least(1), help="train: timed rounds (default 6); ranks: per run (default 10)"
+    )
     p.add_argument("--device", help="train: the policy's and learner's device, cpu or cuda (default cpu)")
     p.add_argument(
         "--config", metavar="YAML", help="train: a preset applied to every variant, e.g. configs/cpu/stand-dance.yaml"

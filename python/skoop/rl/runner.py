@@ -392,7 +392,7 @@ class SkoopRunner(OnPolicyRunner):
     # --- checkpoints
 
     def checkpoint(self, alg_state: dict | None = None, iteration: int | None = None) -> dict:
-        state = {
+        state: dict[str, Any] = {
             "format": CHECKPOINT_FORMAT,
             "alg": self.alg.save() if alg_state is None else alg_state,
             "iter": self.current_learning_iteration if iteration is None else iteration,

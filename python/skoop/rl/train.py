@@ -268,10 +268,8 @@ def _prepare_run_dir(cfg: TrainConfig, resume: Path | None) -> tuple[Path, Path 
 
 def _train(cfg: TrainConfig, resume: Path | None, world: World, stop: StopRequest) -> int:
     if world.distributed:
-        # rank 0 decides and writes; the same decision (or error) on every rank
-        run_dir, resume, previous = distributed.main_result(lambda: _prepare_run_dir(cfg, resume))
-        cfg.run_dir = str(run_dir)
-        cfg.sync_env()
+        # rank 0 decides and writes; the same decision (or error), and its configuration, on every rank
+        run_dir, resume, previous, cfg = distributed.main_result(lambda: (*_prepare_run_dir(cfg, resume), cfg))
         rank_cfg = distributed.rank_config(cfg, world)
     else:
         run_dir, resume, previous = _prepare_run_dir(cfg, resume)
@@ -322,11 +320,11 @@ def _train(cfg: TrainConfig, resume: Path | None, world: World, stop: StopReques
         if not (world.distributed and distributed.failed_collective(e)):
             raise
         # another rank died or hangs; the learner here is every rank's, so rank 0 keeps it
-        it, saved = runner.current_learning_iteration, ""
+        it, kept = runner.current_learning_iteration, ""
         if world.main and it is not None:
             runner.save_interrupted(run_dir / f"model_{it}.pt")
-            saved = f"; checkpoint of iteration {it + 1} in {run_dir}"
-        print(f"[skoop] rank {world.rank}: lost the other ranks ({_first_line(e)}){saved}", file=sys.stderr, flush=True)
+            kept = f"; checkpoint of iteration {it + 1} in {run_dir}"
+        print(f"[skoop] rank {world.rank}: lost the other ranks ({_first_line(e)}){kept}", file=sys.stderr, flush=True)
         return EXIT_LOST_RANK
     except FloatingPointError as e:  # SkoopPPO's non-finite update, or the simulation's (SimulationDiverged)
         path = run_dir / "last_good.pt"

@@ -21,6 +21,7 @@ def test_progress_lines_give_the_steady_rate():
 def test_run_times_one_and_two_ranks():
     (r,) = ranks.run(ranks.Sizes.quick(), progress=lambda m: None)
     m = r.metrics
-    assert m["steps_per_s_1_rank"] > 0 and m["steps_per_s_2_ranks"] > 0
+    assert m["steps_per_s_1_rank"] > 0 and m["steps_per_s_2_ranks"] > 0 and m["steps_per_s_2_independent"] > 0
     assert m["scaling_efficiency"] == pytest.approx(m["steps_per_s_2_ranks"] / (2 * m["steps_per_s_1_rank"]))
+    assert m["ranks_vs_independent"] == pytest.approx(m["steps_per_s_2_ranks"] / m["steps_per_s_2_independent"])
     assert r.time_s == pytest.approx(2 * 24 * 8 / m["steps_per_s_2_ranks"])

@@ -1,8 +1,10 @@
 """Scaling over ranks (skoop.distributed): env-steps/s and seconds per
 iteration of one `skoop train` process on one core against two ranks on one
-core each, with the same envs per rank (weak scaling), taking turns. The
-scaling efficiency is the two ranks' throughput over twice the one's; goal
->= 0.9 (mjlab reports 0.98 from one GPU to two). Run with
+core each, every process doing one rank's work (weak scaling: the same envs,
+PPO minibatch and Koopman minibatch per process), taking turns; and, as the
+ceiling, two independent runs side by side, which share the machine without
+communicating. The scaling efficiency is the two ranks' throughput over twice
+the one's; goal >= 0.9 (mjlab reports 0.98 from one GPU to two). Run with
 ``skoop bench ranks [--config PRESET.yaml]``.
 
 The ranks are started as torchrun would start them (WORLD_SIZE, RANK, ...),
@@ -68,35 +70,47 @@ def _steps_per_second(outputs: list[str], skip: int) -> float:
     return statistics.median(rates)
 
 
-def _train(sizes: Sizes, algo: str, ranks: int, run_dir: Path, cores: list[int]) -> float:
+#: how the two cores are used: one process alone; two ranks of one run; two
+#: independent runs side by side (what sharing the machine costs without any
+#: communication: the ceiling for two ranks)
+MODES = ("1 rank", "2 ranks", "2 independent")
+
+
+def _train(sizes: Sizes, algo: str, mode: str, run_dir: Path, cores: list[int]) -> float:
+    """Env-steps/s of `mode`, every process doing the work of one rank of
+    `sizes.num_envs` envs (the split Koopman replay and minibatch scaled back up)."""
+    ranks = 1 if mode == "1 rank" else 2
+    world = 2 if mode == "2 ranks" else 1
+    base = apply_overrides(default_config(sizes.task, algo), list(sizes.preset) + _tiny(sizes))
     settings = [
         *sizes.preset,
-        f"num_envs={sizes.num_envs * ranks}",
+        *_tiny(sizes),
+        f"num_envs={sizes.num_envs * world}",
+        f"koopman.batch_size={base.koopman.batch_size * world}",
+        f"koopman.replay_capacity={base.koopman.replay_capacity * world}",
+        f"iterations={sizes.iterations}",  # after the preset, which may set its own
         "env.sim_threads=1",
         "torch_threads=1",
         f"save_interval={10**6}",
     ]
-    if sizes.tiny_networks:
-        settings += ["model.hidden_dims=32,32", "koopman.hidden_dims=32,32", "koopman.batch_size=64"]
-        settings += [f"koopman.replay_capacity={400 * ranks}"]
-    cmd = [sys.executable, "-m", "skoop", "train", "--task", sizes.task, "--algo", algo]
-    cmd += ["--iterations", str(sizes.iterations), "--run-dir", str(run_dir), *settings]
+    cmd = [sys.executable, "-m", "skoop", "train", "--task", sizes.task, "--algo", algo, *settings]
     port = _free_port()
     procs = []
     for rank in range(ranks):
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"}
-        if ranks > 1:
+        if world > 1:
             env |= {
                 "MASTER_ADDR": "127.0.0.1",
                 "MASTER_PORT": str(port),
-                "WORLD_SIZE": str(ranks),
+                "WORLD_SIZE": str(world),
                 "RANK": str(rank),
                 "LOCAL_RANK": str(rank),
-                "LOCAL_WORLD_SIZE": str(ranks),
+                "LOCAL_WORLD_SIZE": str(world),
             }
+        own_dir = run_dir if world > 1 else run_dir / f"process{rank}"
         procs.append(
             subprocess.Popen(
-                cmd,
+                [*cmd, "--run-dir", str(own_dir)],
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,
                 text=True,
@@ -107,8 +121,21 @@ def _train(sizes: Sizes, algo: str, ranks: int, run_dir: Path, cores: list[int])
     outputs = [p.communicate()[0] for p in procs]
     for p, out in zip(procs, outputs, strict=True):
         if p.returncode != 0:
-            raise RuntimeError(f"skoop train ({ranks} rank(s)) failed with exit code {p.returncode}:\n{out[-2000:]}")
-    return _steps_per_second(outputs, sizes.skip)
+            raise RuntimeError(f"skoop train ({mode}) failed with exit code {p.returncode}:\n{out[-2000:]}")
+    if world > 1:
+        return _steps_per_second(outputs, sizes.skip)  # rank 0 reports all ranks' steps
+    return sum(_steps_per_second([out], sizes.skip) for out in outputs)
+
+
+def _tiny(sizes: Sizes) -> list[str]:
+    if not sizes.tiny_networks:
+        return []
+    return [
+        "model.hidden_dims=32,32",
+        "koopman.hidden_dims=32,32",
+        "koopman.batch_size=32",
+        "koopman.replay_capacity=400",
+    ]
 
 
 def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str], None] = print) -> list[Result]:
@@ -119,13 +146,13 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
     results = []
     with tempfile.TemporaryDirectory(prefix="skoop-bench-ranks-") as tmp:
         for algo in sizes.algos:
-            rates: dict[int, list[float]] = {1: [], 2: []}
+            rates: dict[str, list[float]] = {mode: [] for mode in MODES}
             for repeat in range(sizes.repeats):
-                for ranks in (1, 2):
-                    progress(f"[bench] {algo}: {ranks} rank(s), round {repeat + 1}/{sizes.repeats}")
-                    run_dir = Path(tmp) / f"{algo}-{ranks}-{repeat}"
-                    rates[ranks].append(_train(sizes, algo, ranks, run_dir, cores))
-            one, two = statistics.median(rates[1]), statistics.median(rates[2])
+                for mode in MODES:
+                    progress(f"[bench] {algo}: {mode}, round {repeat + 1}/{sizes.repeats}")
+                    run_dir = Path(tmp) / f"{algo}-{mode.replace(' ', '-')}-{repeat}"
+                    rates[mode].append(_train(sizes, algo, mode, run_dir, cores))
+            one, two, apart = (statistics.median(rates[mode]) for mode in MODES)
             cfg = apply_overrides(default_config(sizes.task, algo), list(sizes.preset))
             steps = cfg.ppo.num_steps_per_env * sizes.num_envs  # per rank and iteration
             efficiency = two / (2 * one)
@@ -134,12 +161,16 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
                     case=f"{algo} on {sizes.task}: 2 ranks x {sizes.num_envs} envs, one core each, "
                     f"against 1 rank x {sizes.num_envs} envs on one core",
                     time_s=steps * 2 / two,
-                    baselines_s={"1 rank": steps / one},
+                    baselines_s={"1 rank": steps / one, "2 independent runs": steps * 2 / apart},
                     goal=">= 0.9 scaling efficiency (2-rank env-steps/s over twice 1 rank's)",
                     metrics={
                         "steps_per_s_1_rank": one,
                         "steps_per_s_2_ranks": two,
+                        "steps_per_s_2_independent": apart,
                         "scaling_efficiency": efficiency,
+                        # what two busy cores allow without communication, and the ranks' share of it
+                        "independent_efficiency": apart / (2 * one),
+                        "ranks_vs_independent": two / apart,
                     },
                     met=efficiency >= 0.9,
                     subject="2 ranks, seconds per iteration",

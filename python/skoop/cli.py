@@ -223,10 +223,31 @@ def cmd_sim2sim(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    import yaml
+
     from skoop.eval.sweep import sweep
 
     out = Path(args.out) if args.out else Path("runs") / "sweep" / args.task
-    return sweep(args.task, args.algos, args.seeds, out, args.iterations, args.num_envs, args.jobs, args.overrides)
+    params: dict[str, object] = {}
+    for item in args.launcher_params:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--launcher-param takes key=value, got {item!r}")
+        params[key] = yaml.safe_load(raw)  # 600 -> int, gpu -> str, as in config files
+    if params and args.launcher == "local":
+        raise ValueError("--launcher-param applies to --launcher slurm or submitit-local")
+    return sweep(
+        args.task,
+        args.algos,
+        args.seeds,
+        out,
+        args.iterations,
+        args.num_envs,
+        args.jobs,
+        args.overrides,
+        launcher=args.launcher,
+        launcher_params=params,
+    )
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -382,8 +403,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=_list(int), required=True, help="comma-separated seeds, e.g. 0,1,2")
     p.add_argument("--iterations", type=_at_least(1), default=100, help="total iterations of each run")
     p.add_argument("--num-envs", type=_at_least(1), dest="num_envs")
-    p.add_argument("--jobs", type=_at_least(0), default=0, help="parallel runs (default: one per core)")
+    p.add_argument(
+        "--jobs", type=_at_least(0), default=0, help="parallel runs (default: one per core; on a cluster, all)"
+    )
     p.add_argument("--out", help="sweep directory (default runs/sweep/<task>)")
+    p.add_argument(
+        "--launcher",
+        choices=["local", "slurm", "submitit-local"],
+        default="local",
+        help="local processes (default), one Slurm job a run through submitit, or submitit's local executor",
+    )
+    p.add_argument(
+        "--launcher-param",
+        dest="launcher_params",
+        action="append",
+        default=[],
+        metavar="key=value",
+        help="submitit executor parameter, e.g. timeout_min=600 slurm_partition=gpu gpus_per_node=1 (repeatable)",
+    )
     p.add_argument("overrides", nargs="*", metavar="key=value", help="settings for every run")
     p.set_defaults(func=cmd_sweep)
 

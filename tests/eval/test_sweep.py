@@ -83,3 +83,46 @@ def test_stopping_checkpoints_the_running_jobs(tmp_path, stop):
     assert sweep.returncode == 130
     assert "1/1 running run(s) checkpointed new progress" in err
     assert checkpointed_iterations(out / "ppo" / "seed0") >= 1
+
+
+def test_sweep_through_submitits_local_executor(tmp_path, capsys):
+    """--launcher slurm's path (one submitit job a run) on submitit's local executor."""
+    out = tmp_path / "sweep"
+    args = sweep_args(out, "--launcher", "submitit-local", "--launcher-param", "timeout_min=10", seeds="0,1")
+    assert main(args + ["--iterations", "1", *TINY]) == 0
+    runs = [out / "ppo" / "seed0", out / "ppo" / "seed1"]
+    assert [checkpointed_iterations(r) for r in runs] == [1, 1]
+    assert all("[it     1/1]" in (r / "train.log").read_text() for r in runs)
+    assert any((out / "submitit").iterdir()), "the executor's job files"
+    capsys.readouterr()
+    assert main(args + ["--iterations", "1"]) == 0
+    assert capsys.readouterr().out.count("finished already") == 2
+
+
+def test_launcher_settings_are_checked(tmp_path, capsys):
+    assert main(sweep_args(tmp_path, "--launcher-param", "timeout_min=5")) == 2
+    assert "applies to --launcher slurm or submitit-local" in capsys.readouterr().err
+    assert main(sweep_args(tmp_path, "--launcher", "submitit-local", "--launcher-param", "colour=blue")) == 2
+    assert "--launcher-param: Parameter 'colour'" in capsys.readouterr().err
+    assert main(sweep_args(tmp_path, "--launcher-param", "oops")) == 2
+    assert "takes key=value" in capsys.readouterr().err
+
+
+def test_a_cluster_jobs_stop_reaches_the_trainer(tmp_path):
+    """submitit's local executor stops a job with SIGINT: the job's body passes
+    it on as SIGTERM, the signal on which skoop train checkpoints."""
+    child = (
+        "import signal, sys, time; signal.signal(signal.SIGTERM, lambda *a: sys.exit(7)); "
+        "print('up', flush=True); time.sleep(60)"
+    )
+    body = (
+        "import sys; from pathlib import Path; from skoop.eval.sweep import TrainCommand; "
+        f"sys.exit(TrainCommand([sys.executable, '-c', {child!r}], Path({str(tmp_path / 'log')!r}))())"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", body], preexec_fn=default_sigint)
+    deadline = time.monotonic() + 60
+    while not ((tmp_path / "log").is_file() and "up" in (tmp_path / "log").read_text()):
+        assert time.monotonic() < deadline and proc.poll() is None, "the job's command did not start"
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=30) == 7

@@ -3,7 +3,11 @@ processes within the machine's cores, one run directory each
 (OUT/<algo>/seed<k>). Re-running the same command resumes unfinished runs
 from their checkpoints and skips finished ones; a directory holding another
 task's, variant's or seed's run is an error, and nothing is ever deleted.
-Each run's output goes to its ``train.log``."""
+Each run's output goes to its ``train.log``.
+
+``launcher="slurm"`` hands each run to a Slurm cluster through submitit
+instead (one job a run, the same commands; ``submitit-local`` is submitit's
+executor on this machine, the same path without a cluster)."""
 
 from __future__ import annotations
 
@@ -12,14 +16,88 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from skoop.rl.config import VARIANTS, apply_overrides, default_config
 from skoop.rl.train import checkpointed_iterations, load_config, terminate_as_interrupt
 
 STOP_TIMEOUT_S = 120  # for a trainer to write its checkpoint after Ctrl-C
+LAUNCHERS = ("local", "slurm", "submitit-local")
+
+
+class TrainCommand:
+    """A job's body on a cluster node (pickled by submitit): the `skoop train`
+    command with its output appended to the run's train.log; returns its exit
+    code. A stop that reaches this process (submitit's local executor sends
+    SIGINT) is passed on as SIGTERM, on which the trainer checkpoints."""
+
+    def __init__(self, cmd: list[str], log: Path):
+        self.cmd, self.log = cmd, log
+
+    def __call__(self) -> int:
+        with open(self.log, "a") as log:
+            proc = subprocess.Popen(
+                self.cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ | {"PYTHONUNBUFFERED": "1"}
+            )
+        while True:
+            try:
+                return proc.wait()
+            except KeyboardInterrupt:
+                proc.send_signal(signal.SIGTERM)
+
+
+class SubmittedRun:
+    """A run handed to a scheduler through submitit, seen through the part of
+    subprocess.Popen's interface the sweep uses."""
+
+    def __init__(self, job: Any):
+        self.job = job
+        self.returncode: int | None = None
+
+    def poll(self) -> int | None:
+        if self.returncode is None and self.job.done():
+            try:
+                self.returncode = int(self.job.result())
+            except Exception:  # the scheduler ended it (cancelled, killed, node lost): its submitit logs say why
+                self.returncode = 1
+        return self.returncode
+
+    def send_signal(self, sig: int) -> None:
+        # the scheduler's stop: Slurm's scancel sends SIGTERM to the job's
+        # processes, on which the trainer checkpoints (within Slurm's KillWait)
+        self.job.cancel(check=False)
+
+    def wait(self, timeout: float | None = None) -> int:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            if deadline is not None and time.monotonic() > deadline:
+                raise subprocess.TimeoutExpired(str(self.job.job_id), timeout or 0.0)
+            time.sleep(0.5)
+        assert self.returncode is not None  # poll() set it
+        return self.returncode
+
+    def kill(self) -> None:
+        self.job.cancel(check=False)
+
+
+def submitit_executor(launcher: str, folder: Path, parameters: Mapping[str, Any]):
+    """submitit's executor for `launcher` (slurm or submitit-local), its job
+    files in `folder`; `parameters` go to update_parameters (timeout_min,
+    slurm_partition, gpus_per_node, ...). One CPU a job unless they say
+    otherwise, as the local pool runs one physics and one torch thread."""
+    import submitit
+
+    cluster = "local" if launcher == "submitit-local" else "slurm"
+    executor = submitit.AutoExecutor(folder=folder, cluster=cluster)
+    defaults: dict[str, Any] = {"cpus_per_task": 1, "timeout_min": 24 * 60}
+    try:
+        executor.update_parameters(**(defaults | dict(parameters)))
+    except (NameError, TypeError, ValueError) as e:  # submitit names an unknown parameter with a NameError
+        raise ValueError(f"--launcher-param: {e}") from None
+    return executor
 
 
 @dataclass
@@ -27,12 +105,12 @@ class Job:
     algo: str
     seed: int
     run_dir: Path
-    process: subprocess.Popen | None = None
+    process: subprocess.Popen | SubmittedRun | None = None
     returncode: int | None = None
     start_iterations: int = 0  # checkpointed when it was started
 
     @property
-    def started(self) -> subprocess.Popen:
+    def started(self) -> subprocess.Popen | SubmittedRun:
         """Its process, once started."""
         if self.process is None:
             raise RuntimeError(f"{self.algo} seed {self.seed} has not been started")
@@ -76,8 +154,14 @@ def sweep(
     jobs: int = 0,
     overrides: Sequence[str] = (),
     poll_s: float = 0.5,
+    launcher: str = "local",
+    launcher_params: Mapping[str, Any] | None = None,
 ) -> int:
-    """Run every (algo, seed) to `iterations`; returns 0 if all finished."""
+    """Run every (algo, seed) to `iterations`; returns 0 if all finished.
+    `jobs` bounds the runs at a time (default: one a core here; all of them on
+    a cluster, whose scheduler queues them)."""
+    if launcher not in LAUNCHERS:
+        raise ValueError(f"unknown launcher {launcher!r}; known: {', '.join(LAUNCHERS)}")
     unknown = [a for a in algos if a not in VARIANTS]
     if unknown:
         raise ValueError(f"unknown variants {unknown}; known: {list(VARIANTS)}")
@@ -91,7 +175,10 @@ def sweep(
     # only fail inside each child process, whose messages go to its own log
     for algo in algos:
         apply_overrides(default_config(task, algo), list(overrides))
-    parallel = jobs if jobs > 0 else max(1, os.cpu_count() or 1)
+    executor = None
+    if launcher != "local":
+        executor = submitit_executor(launcher, out / "submitit", launcher_params or {})
+    parallel = jobs if jobs > 0 else 10**9 if executor is not None else max(1, os.cpu_count() or 1)
     todo: list[Job] = []
     for algo in dict.fromkeys(algos):  # each (algo, seed) once, in the order given
         for seed in dict.fromkeys(seeds):
@@ -104,7 +191,8 @@ def sweep(
     running: list[Job] = []
     finished: list[Job] = []
     total = len(todo)
-    print(f"[sweep] {task}: {total} run(s) to do, {parallel} at a time, in {out}", flush=True)
+    at_a_time = "all" if parallel >= 10**9 else parallel
+    print(f"[sweep] {task}: {total} run(s) to do, {at_a_time} at a time ({launcher}), in {out}", flush=True)
     start = time.monotonic()
     try:
         while todo or running:
@@ -113,16 +201,19 @@ def sweep(
                 job.start_iterations = checkpointed_iterations(job.run_dir)
                 cmd = command(task, job, iterations, num_envs, list(overrides))
                 job.run_dir.mkdir(parents=True, exist_ok=True)
-                log = open(job.run_dir / "train.log", "a")  # noqa: SIM115 (closed with the process)
-                # a session of its own: Ctrl-C reaches the sweep only, which forwards one stop signal
-                job.process = subprocess.Popen(
-                    cmd,
-                    stdout=log,
-                    stderr=subprocess.STDOUT,
-                    env=os.environ | {"PYTHONUNBUFFERED": "1"},
-                    start_new_session=True,
-                )
-                log.close()
+                if executor is not None:
+                    job.process = SubmittedRun(executor.submit(TrainCommand(cmd, job.run_dir / "train.log")))
+                else:
+                    log = open(job.run_dir / "train.log", "a")  # noqa: SIM115 (closed with the process)
+                    # a session of its own: Ctrl-C reaches the sweep only, which forwards one stop signal
+                    job.process = subprocess.Popen(
+                        cmd,
+                        stdout=log,
+                        stderr=subprocess.STDOUT,
+                        env=os.environ | {"PYTHONUNBUFFERED": "1"},
+                        start_new_session=True,
+                    )
+                    log.close()
                 running.append(job)
                 verb = "resuming" if "--resume" in cmd else "starting"
                 print(f"[sweep] {verb} {job.algo} seed {job.seed} (log: {job.run_dir / 'train.log'})", flush=True)

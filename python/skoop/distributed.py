@@ -126,6 +126,12 @@ def start(world: World, device: str) -> None:
     )
 
 
+def new_group() -> Any:
+    """A process group of all ranks with the same collective timeout as the
+    default one (torch's own default for new groups is 30 minutes)."""
+    return dist.new_group(timeout=datetime.timedelta(seconds=timeout_seconds()))
+
+
 def stop() -> None:
     if dist.is_initialized():
         dist.destroy_process_group()

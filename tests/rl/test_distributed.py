@@ -272,7 +272,7 @@ def test_torchrun_trains_and_resumes_on_other_rank_counts(tmp_path):
     assert final["iter"] == 6 and final["world_size"] == 2
 
 
-def _start_ranks(run: Path, iterations: int = 300) -> list[subprocess.Popen]:
+def _start_ranks(run: Path, iterations: int = 300, timeout_s: int = 60) -> list[subprocess.Popen]:
     port = free_port()
     cmd = [
         sys.executable,
@@ -295,7 +295,7 @@ def _start_ranks(run: Path, iterations: int = 300) -> list[subprocess.Popen]:
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
-            env=rank_environment(rank, 2, port),
+            env=rank_environment(rank, 2, port) | {"SKOOP_DIST_TIMEOUT_S": str(timeout_s)},
             preexec_fn=default_sigint,
         )
         for rank in (0, 1)
@@ -334,3 +334,18 @@ def test_a_lost_rank_is_reported_not_waited_for(tmp_path):
     assert rank0.returncode == EXIT_LOST_RANK, "".join(lines) + out0
     assert "rank 0: lost the other ranks" in out0 and "checkpoint of iteration" in out0
     assert torch.load(latest_checkpoint(tmp_path), weights_only=False)["iter"] >= 1
+
+
+def test_a_hanging_rank_times_out(tmp_path):
+    """A rank that stops answering (SIGSTOP) without closing its connections:
+    the collectives' timeout ends the wait."""
+    rank0, rank1 = _start_ranks(tmp_path, timeout_s=10)
+    try:
+        lines = _wait_for_iteration(rank0, 2)
+        rank1.send_signal(signal.SIGSTOP)
+        out0, _ = rank0.communicate(timeout=120)
+    finally:
+        rank1.kill()
+        rank1.wait(timeout=30)
+    assert rank0.returncode == EXIT_LOST_RANK, "".join(lines) + out0
+    assert "rank 0: lost the other ranks" in out0

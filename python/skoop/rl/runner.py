@@ -247,7 +247,7 @@ class SkoopRunner(OnPolicyRunner):
             self.task.rank_sum = distributed.RankSum()
             if self.alg.koopman is not None:
                 # its own group: its minibatches may run on a second thread beside PPO's collectives
-                self.alg.koopman.distribute(dist.new_group())
+                self.alg.koopman.distribute(distributed.new_group())
             self.iteration_callbacks.append(SkoopRunner._sync_ranks)
         # the logger OnPolicyRunner made, as its subclass (it holds no state yet)
         self.logger = ProgressLogger(

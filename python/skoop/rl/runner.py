@@ -462,6 +462,8 @@ class SkoopRunner(OnPolicyRunner):
             seed = int(np.random.SeedSequence([self.task.cfg.seed, state["iter"]]).generate_state(1)[0])
             torch.manual_seed(seed)
             self.task.rng.bit_generator.state = np.random.default_rng(seed).bit_generator.state
+            if self.alg.koopman is not None:
+                self.alg.koopman.rng = np.random.default_rng([seed, 1])
             return {}
         # RNG states are CPU byte tensors whatever map_location moved them to
         torch.set_rng_state(rng["torch"].cpu())
@@ -490,7 +492,10 @@ class SkoopRunner(OnPolicyRunner):
                 alg = {**alg, "koopman": {**alg["koopman"], "replay": mine["koopman"]["replay"]}}
             return alg, mine["rng"], mine["koopman"]
         if saved_world != self.world.size:
-            if alg.get("koopman") is not None and alg["koopman"].get("replay") is not None:
+            saved_replays = [alg.get("koopman") and alg["koopman"].get("replay")] + [
+                r["koopman"] and r["koopman"]["replay"] for r in state.get("ranks", [])
+            ]
+            if alg.get("koopman") is not None and any(r is not None for r in saved_replays):
                 self.say(
                     f"[skoop] the checkpoint's Koopman replay was filled by {saved_world} rank(s), this run has "
                     f"{self.world.size}: each rank's replay refills from its own envs"

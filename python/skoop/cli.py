@@ -317,7 +317,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     p.set_defaults(func=cmd_bench)
 
-    p = sub.add_parser("train", help="train a variant on a task (small CPU defaults; configs/ for paper scale)")
+    p = sub.add_parser(
+        "train",
+        help="train a variant on a task (small CPU defaults; configs/ for paper scale)",
+        epilog="On several processes, GPUs or machines: torchrun --nproc_per_node N -m skoop train ... "
+        "(--num-envs is the total over the ranks; README 'Training on several processes').",
+    )
     p.add_argument("--task", help="stand-dance (default), walk-slope or push-door")
     p.add_argument("--algo", help="ppo, ppo-eqic, skoop-nosym-nopred, skoop-nosym, skoop-nopred, skoop (default)")
     p.add_argument("--robot", help="cyberdog2 (default) or go2")

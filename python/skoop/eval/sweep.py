@@ -178,7 +178,6 @@ def sweep(
     executor = None
     if launcher != "local":
         executor = submitit_executor(launcher, out / "submitit", launcher_params or {})
-    parallel = jobs if jobs > 0 else 10**9 if executor is not None else max(1, os.cpu_count() or 1)
     todo: list[Job] = []
     for algo in dict.fromkeys(algos):  # each (algo, seed) once, in the order given
         for seed in dict.fromkeys(seeds):
@@ -191,8 +190,9 @@ def sweep(
     running: list[Job] = []
     finished: list[Job] = []
     total = len(todo)
-    at_a_time = "all" if parallel >= 10**9 else parallel
-    print(f"[sweep] {task}: {total} run(s) to do, {at_a_time} at a time ({launcher}), in {out}", flush=True)
+    # here one a core; a cluster's scheduler queues them all
+    parallel = jobs if jobs > 0 else max(1, total) if executor is not None else max(1, os.cpu_count() or 1)
+    print(f"[sweep] {task}: {total} run(s) to do, {parallel} at a time ({launcher}), in {out}", flush=True)
     start = time.monotonic()
     try:
         while todo or running:

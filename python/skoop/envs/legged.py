@@ -500,8 +500,8 @@ class LeggedTask:
         self.update_curricula(ids, log)
         rc = self.cfg.reward_curriculum
         if self._curriculum_on and self.common_step % rc.every_steps == 0:
-            total, count = self.rank_sum(np.array([np.sum(self.episode_reward[ids]), len(ids)]))
-            if count > 0 and total / count > rc.threshold:
+            mean_reward = self.mean_over_ranks(self.episode_reward[ids])
+            if mean_reward is not None and mean_reward > rc.threshold:
                 self.curriculum_scale = min(1.0, self.curriculum_scale + rc.step)
         if len(ids):
             log["curriculum/negative_reward_scale"] = self.curriculum_scale
@@ -517,6 +517,11 @@ class LeggedTask:
         """Task curricula, given the envs about to reset (before their sums are
         cleared). Called at every step, `ids` possibly empty: a decision over all
         envs sums its statistics with `rank_sum` on every rank at the same steps."""
+
+    def mean_over_ranks(self, values: np.ndarray) -> float | None:
+        """The mean of per-env `values` of every rank's envs (None when no rank has any)."""
+        total, count = self.rank_sum(np.array([np.sum(values), len(values)]))
+        return float(total / count) if count > 0 else None
 
     #: the entries of training_state() that hold one value per env (gathered
     #: from the ranks into a checkpoint, sliced again on resume)

@@ -141,10 +141,10 @@ class StandDance(LeggedTask):
             return
         w = self.cfg.rewards.tracking_lin_vel
         if w > 0 and "tracking_lin_vel" in self.episode_sums:
-            total, count = self.rank_sum(np.array([np.sum(self.episode_sums["tracking_lin_vel"][ids]), len(ids)]))
-            if count > 0:
+            tracking = self.mean_over_ranks(self.episode_sums["tracking_lin_vel"][ids])
+            if tracking is not None:
                 # per step of a whole episode, as the reference: short episodes do not promote
-                per_step = total / count / self.max_episode_length
+                per_step = tracking / self.max_episode_length
                 self.commands.promote(per_step / self.dt, w)
         if len(ids):
             log["curriculum/v_x_max"] = self.commands.v_x_range[1]

@@ -282,7 +282,10 @@ class StopRequest:
 
 def main_result(fn: Callable[[], Any]) -> Any:
     """`fn()` run on rank 0 and its result on every rank; what it raised is
-    raised on every rank, so that no rank waits for one that has failed."""
+    raised on every rank, so that no rank waits for one that has failed.
+    Without ranks, just `fn()`."""
+    if not dist.is_initialized():
+        return fn()
     outcome: tuple[bool, Any] | None = None
     if dist.get_rank() == 0:
         try:

@@ -446,10 +446,8 @@ class SkoopRunner(OnPolicyRunner):
         # onto the CPU: load_state_dict copies into the device's parameters and
         # moves optimiser state beside them, but leaves Adam's step counters on
         # the CPU (on the GPU they would cost a device wait per parameter per step)
-        if self.world.distributed:  # rank 0 reads it (the others may not see the run directory)
-            state = distributed.main_result(lambda: read_checkpoint(Path(path), map_location or "cpu"))
-        else:
-            state = read_checkpoint(Path(path), map_location or "cpu")
+        # in a distributed run rank 0 reads it (the others may not see the run directory)
+        state = distributed.main_result(lambda: read_checkpoint(Path(path), map_location or "cpu"))
         alg_state, rng, own = self._rank_view(state)
         with checkpoint_fits(Path(path)):
             self.alg.load(alg_state, load_cfg, strict)

@@ -219,7 +219,7 @@ def train(cfg: TrainConfig, resume: Path | None = None) -> int:
     as one of its ranks (skoop.distributed)."""
     world = World.from_environment()
     if not world.distributed:
-        return _train(cfg, resume, world, StopRequest())
+        return _train(cfg, resume, world)
     distributed.start(world, distributed.device_for(world, cfg.device))
     try:
         with StopRequest().installed() as stop:
@@ -266,22 +266,15 @@ def _prepare_run_dir(cfg: TrainConfig, resume: Path | None) -> tuple[Path, Path 
     return run_dir, resume, previous
 
 
-def _train(cfg: TrainConfig, resume: Path | None, world: World, stop: StopRequest) -> int:
-    if world.distributed:
-        # rank 0 decides and writes; the same decision (or error), and its configuration, on every rank
-        run_dir, resume, previous, cfg = distributed.main_result(lambda: (*_prepare_run_dir(cfg, resume), cfg))
-        rank_cfg = distributed.rank_config(cfg, world)
-    else:
-        run_dir, resume, previous = _prepare_run_dir(cfg, resume)
-        rank_cfg = cfg
+def _train(cfg: TrainConfig, resume: Path | None, world: World, stop: StopRequest | None = None) -> int:
+    # rank 0 decides and writes; the same decision (or error), and its configuration, on every rank
+    run_dir, resume, previous, cfg = distributed.main_result(lambda: (*_prepare_run_dir(cfg, resume), cfg))
+    rank_cfg = distributed.rank_config(cfg, world)
     runner = build(rank_cfg, run_dir, world)
-    runner.stop_request = stop
+    if stop is not None:
+        runner.stop_request = stop
     if resume is not None:
-        ckpt = (
-            distributed.main_result(lambda: latest_checkpoint(run_dir))
-            if world.distributed
-            else latest_checkpoint(run_dir)
-        )
+        ckpt = distributed.main_result(lambda: latest_checkpoint(run_dir))
         runner.load(str(ckpt))
         assert previous is not None  # read above for a resume
         runner.apply_learning_rates(cfg, restart_adaptive=previous.ppo.learning_rate != cfg.ppo.learning_rate)

@@ -34,7 +34,6 @@ def main(out: str, algo: str, iterations: str, *overrides: str) -> None:
                 "task": runner.task.training_state(),
                 "task_rng": runner.task.rng.bit_generator.state,
                 "koopman_updates": None if k is None else k.updates,
-                "replay_windows": None if k is None else len(k.replay),
             },
             Path(out) / f"rank{world.rank}.pt",
         )

@@ -13,6 +13,7 @@ but by the benchmark itself, so that each can be pinned to its own core.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import socket
@@ -142,7 +143,7 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
     cores = sorted(os.sched_getaffinity(0))
     if len(cores) < 2:
         raise ValueError("the ranks benchmark needs two cores, one a rank")
-    sizes = Sizes(**{**sizes.__dict__, "preset": (*sizes.preset, f"seed={seed}")})
+    sizes = dataclasses.replace(sizes, preset=(*sizes.preset, f"seed={seed}"))
     results = []
     with tempfile.TemporaryDirectory(prefix="skoop-bench-ranks-") as tmp:
         for algo in sizes.algos:

@@ -45,7 +45,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.config:
         if args.suite not in ("train", "ranks"):
             raise ValueError(f"--config does not apply to the {args.suite} benchmark")
-        sizes = dataclasses.replace(sizes, preset=tuple(_preset_overrides(Path(args.config))))
+        from skoop.rl.config import preset_overrides
+
+        sizes = dataclasses.replace(sizes, preset=tuple(preset_overrides(Path(args.config))))
     progress = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     results = suite.run(sizes, seed=args.seed, threads=args.threads, progress=progress)
     print(common.format_table(results))
@@ -72,7 +74,7 @@ def cmd_check_symmetry(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     """Train a variant on a task (or resume a run)."""
-    from skoop.rl.config import apply_overrides, default_config
+    from skoop.rl.config import apply_overrides, default_config, preset_overrides
     from skoop.rl.train import load_config, train
 
     if args.resume:
@@ -95,19 +97,12 @@ def cmd_train(args: argparse.Namespace) -> int:
         return train(cfg, resume=run_dir)
     cfg = default_config(args.task or "stand-dance", args.algo or "skoop")
     if args.config:
-        apply_overrides(cfg, _preset_overrides(Path(args.config)))
+        apply_overrides(cfg, preset_overrides(Path(args.config)))
     for flag in ("robot", "num_envs", "iterations", "seed", "device", "run_dir"):
         if getattr(args, flag) is not None:
             setattr(cfg, flag, getattr(args, flag))
     apply_overrides(cfg, args.overrides)
     return train(cfg)
-
-
-def _preset_overrides(path: Path) -> list[str]:
-    """A --config preset (nested settings, as in a run's config.yaml) as key=value overrides."""
-    from skoop.rl.config import flatten, read_settings
-
-    return flatten(read_settings(path, "--config", allow_empty=True))
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -247,6 +242,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         args.overrides,
         launcher=args.launcher,
         launcher_params=params,
+        config=Path(args.config) if args.config else None,
     )
 
 
@@ -412,6 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--jobs", type=_at_least(0), default=0, help="parallel runs (default: one per core; on a cluster, all)"
     )
     p.add_argument("--out", help="sweep directory (default runs/sweep/<task>)")
+    p.add_argument(
+        "--config", metavar="YAML", help="a preset for every run, e.g. configs/cpu/stand-dance.yaml (as train's)"
+    )
     p.add_argument(
         "--launcher",
         choices=["local", "slurm", "submitit-local"],

@@ -126,3 +126,17 @@ def test_a_cluster_jobs_stop_reaches_the_trainer(tmp_path):
         time.sleep(0.1)
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=30) == 7
+
+
+def test_a_preset_applies_to_every_run_before_the_sweeps_settings(tmp_path, capsys):
+    preset = tmp_path / "preset.yaml"
+    preset.write_text("num_envs: 6\niterations: 50\nenv:\n  sim_threads: 0\nppo:\n  gamma: 0.97\n")
+    out = tmp_path / "sweep"
+    assert main(sweep_args(out, "--config", str(preset), "--iterations", "1", *TINY, algos="ppo,skoop")) == 0
+    for algo in ("ppo", "skoop"):
+        cfg = load_config(out / algo / "seed0")
+        assert cfg.ppo.gamma == 0.97, "the preset's setting"
+        # the sweep's flags and one-thread settings come after the preset's
+        assert (cfg.iterations, cfg.env.sim_threads) == (1, 1)
+    assert main(sweep_args(out, "--config", str(preset), *TINY, "ppo.gamma=oops")) == 2
+    assert "ppo.gamma must be float" in capsys.readouterr().err

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from skoop.rl.config import VARIANTS, apply_overrides, default_config
+from skoop.rl.config import VARIANTS, apply_overrides, default_config, preset_overrides
 from skoop.rl.train import checkpointed_iterations, load_config, terminate_as_interrupt
 
 STOP_TIMEOUT_S = 120  # for a trainer to write its checkpoint after Ctrl-C
@@ -129,8 +129,12 @@ def _check_existing(job: Job, task: str) -> None:
         )
 
 
-def command(task: str, job: Job, iterations: int, num_envs: int | None, overrides: list[str]) -> list[str]:
-    """The `skoop train` call of a job: a resume where it had a checkpoint when started."""
+def command(
+    task: str, job: Job, iterations: int, num_envs: int | None, overrides: list[str], config: Path | None = None
+) -> list[str]:
+    """The `skoop train` call of a job: a resume where it had a checkpoint when
+    started. A `config` preset applies before the sweep's own settings, as
+    `skoop train --config` applies it before its flags and overrides."""
     base = [sys.executable, "-m", "skoop.cli", "train", "--iterations", str(iterations)]
     if job.start_iterations > 0:
         return base + ["--resume", str(job.run_dir)]
@@ -138,6 +142,8 @@ def command(task: str, job: Job, iterations: int, num_envs: int | None, override
     cmd = base + ["--task", task, "--algo", job.algo, "--seed", str(job.seed), "--run-dir", str(job.run_dir)]
     if num_envs is not None:
         cmd += ["--num-envs", str(num_envs)]
+    if config is not None:
+        cmd += ["--config", str(config)]
     # one physics thread and one torch thread per process: the processes are the
     # parallelism; the Koopman update runs in turn with PPO's (the same result)
     return cmd + ["env.sim_threads=1", "torch_threads=1", "koopman.background_update=false", *overrides]
@@ -156,10 +162,12 @@ def sweep(
     poll_s: float = 0.5,
     launcher: str = "local",
     launcher_params: Mapping[str, Any] | None = None,
+    config: Path | None = None,
 ) -> int:
     """Run every (algo, seed) to `iterations`; returns 0 if all finished.
     `jobs` bounds the runs at a time (default: one a core here; all of them on
-    a cluster, whose scheduler queues them)."""
+    a cluster, whose scheduler queues them). `config` is a preset file (e.g.
+    configs/cpu/stand-dance.yaml) for every run."""
     if launcher not in LAUNCHERS:
         raise ValueError(f"unknown launcher {launcher!r}; known: {', '.join(LAUNCHERS)}")
     unknown = [a for a in algos if a not in VARIANTS]
@@ -173,8 +181,9 @@ def sweep(
         raise ValueError(f"--seeds must be integers >= 0, got {seeds}")
     # every run's settings, checked here: a bad task or override would otherwise
     # only fail inside each child process, whose messages go to its own log
+    preset = preset_overrides(config) if config is not None else []
     for algo in algos:
-        apply_overrides(default_config(task, algo), list(overrides))
+        apply_overrides(default_config(task, algo), preset + list(overrides))
     executor = None
     if launcher != "local":
         executor = submitit_executor(launcher, out / "submitit", launcher_params or {})
@@ -199,7 +208,7 @@ def sweep(
             while todo and len(running) < parallel:
                 job = todo.pop(0)
                 job.start_iterations = checkpointed_iterations(job.run_dir)
-                cmd = command(task, job, iterations, num_envs, list(overrides))
+                cmd = command(task, job, iterations, num_envs, list(overrides), config)
                 job.run_dir.mkdir(parents=True, exist_ok=True)
                 if executor is not None:
                     job.process = SubmittedRun(executor.submit(TrainCommand(cmd, job.run_dir / "train.log")))

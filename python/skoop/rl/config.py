@@ -203,6 +203,11 @@ def flatten(preset: dict, prefix: str = "") -> list[str]:
     return out
 
 
+def preset_overrides(path: Path) -> list[str]:
+    """A --config preset (nested settings, as in a run's config.yaml) as key=value overrides."""
+    return flatten(read_settings(path, "--config", allow_empty=True))
+
+
 # ---------------------------------------------------------------- overrides
 
 

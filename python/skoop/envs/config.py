@@ -173,6 +173,9 @@ class LeggedConfig:
     push_velocity: float | None = None
     armature: float | None = None
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    # the physics engine: MuJoCo (training), or PyBullet for sim-to-sim
+    # evaluation (envs/bullet.py; the robot on a plane; pip install 'skoop[bullet]')
+    engine: str = "mujoco"
 
     def mirrored(self) -> LeggedConfig:
         """The configuration of the mirrored task (its sagittal mirror image):

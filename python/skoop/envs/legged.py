@@ -78,7 +78,7 @@ class LeggedTask:
         if cfg.armature is not None:
             self.model.dof_armature[6 : 6 + robot.num_joints] = cfg.armature
         self.num_envs = cfg.num_envs
-        self.sim = BatchedSim(self.model, cfg.num_envs, cfg.sim_threads)
+        self.sim = make_sim(cfg, self.model)
         self.dt = self.model.opt.timestep * cfg.control.decimation
         self.max_episode_length = int(round(cfg.episode_length_s / self.dt))
         self._index_model()
@@ -595,6 +595,19 @@ class LeggedTask:
         self.common_step = int(state["common_step"])
         self.curriculum_scale = float(state["curriculum_scale"])
         self.assist.scale = float(state.get("assist_scale", self.assist.scale))  # absent before the assist existed
+
+
+def make_sim(cfg: LeggedConfig, model: mujoco.MjModel) -> BatchedSim:
+    """The batched simulation of cfg.engine."""
+    if cfg.engine == "mujoco":
+        return BatchedSim(model, cfg.num_envs, cfg.sim_threads)
+    if cfg.engine == "bullet":
+        if cfg.armature is not None or any(v is not None for v in vars(cfg.physics).values()):
+            raise ValueError("env.armature and env.physics.* are MuJoCo settings: the bullet engine has none of them")
+        from skoop.envs.bullet import BulletSim
+
+        return BulletSim(model, cfg.num_envs, cfg.sim_threads)  # type: ignore[return-value]  # BatchedSim's interface
+    raise ValueError(f"unknown env.engine {cfg.engine!r}: mujoco or bullet")
 
 
 def add_floor(spec: mujoco.MjSpec, friction: float = 1.0) -> None:

@@ -209,7 +209,7 @@ def cmd_sim2sim(args: argparse.Namespace) -> int:
         Path(args.run_dir),
         num_envs=args.num_envs,
         seconds=args.seconds,
-        simulations=tuple(args.simulations),
+        simulations=tuple(args.simulations) if args.simulations else None,
         conditions=args.conditions,
         seed=args.seed,
     )
@@ -393,7 +393,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--seconds", type=_real(0, inclusive=False), default=40.0, help="episode length (the heading turns every 10 s)"
     )
-    p.add_argument("--simulations", type=_list(str), default=["training", "different"], help="training,different")
+    p.add_argument(
+        "--simulations",
+        type=_list(str),
+        help="training,different,bullet (default: all three, bullet where the bullet extra is installed)",
+    )
     p.add_argument("--conditions", type=_list(str), help="a subset of the grid, e.g. 'nominal,friction 0.4'")
     p.add_argument("--seed", type=_at_least(0), default=0)
     p.set_defaults(func=cmd_sim2sim)

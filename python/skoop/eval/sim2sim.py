@@ -10,14 +10,16 @@ condition runs in two simulations:
 - ``different``: a deliberately different one, 0.002 s steps with RK4, an
   elliptic friction cone, the CG solver with more iterations and a higher
   impedance ratio (stiffer friction), the control period and the actuation lag
-  kept in seconds.
-
-The paper trained in Isaac Gym and tested in MuJoCo; no second engine installs
-offline here, so the second simulation is a different MuJoCo configuration.
+  kept in seconds;
+- ``bullet``: a second physics engine, PyBullet (envs/bullet.py: rigid
+  contacts, no armature, the same observations, actions, PD law and lags), as
+  the paper went from Isaac Gym to MuJoCo. Needs the ``bullet`` extra; the
+  armature conditions do not apply there.
 """
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Callable
 from pathlib import Path
 
@@ -44,6 +46,9 @@ DIFFERENT_PHYSICS = [
     "env.physics.ls_iterations=50",
     "env.physics.impratio=10",
 ]
+SIMULATIONS = ("training", "different", "bullet")
+#: conditions a simulation cannot express, and why
+NOT_APPLICABLE = {"bullet": ({"armature 0.002", "armature 0.005"}, "Bullet has no joint armature")}
 #: commands per task: v_x, v_y, heading offset added every resample
 COMMANDS = {"stand-dance": STAND_DANCE_COMMANDS, "walk-slope": (0.3, 0.0, 0.0)}
 
@@ -52,8 +57,10 @@ def simulation_overrides(run: LoadedRun, simulation: str) -> list[str]:
     """The env.* settings of a simulation; `different` keeps the policy rate and lags in seconds."""
     if simulation == "training":
         return []
+    if simulation == "bullet":
+        return ["env.engine=bullet"]
     if simulation != "different":
-        raise ValueError(f"unknown simulation {simulation!r}: training or different")
+        raise ValueError(f"unknown simulation {simulation!r}: {', '.join(SIMULATIONS)}")
     c = run.cfg.env.control
     decimation = int(round(run.policy_dt / DIFFERENT_TIMESTEP))
     lag = lambda substeps: max(1, int(round(substeps * run.timestep / DIFFERENT_TIMESTEP)))  # noqa: E731
@@ -70,13 +77,14 @@ def sim2sim(
     run_dir: Path,
     num_envs: int = 16,
     seconds: float = 40.0,
-    simulations: tuple[str, ...] = ("training", "different"),
+    simulations: tuple[str, ...] | None = None,
     conditions: tuple[str, ...] | None = None,
     seed: int = 0,
     progress: Callable[[str], None] | None = print,
     run: LoadedRun | None = None,
 ) -> dict:
-    """The tracking-MSE grid; writes RUN_DIR/eval/sim2sim.json."""
+    """The tracking-MSE grid; writes RUN_DIR/eval/sim2sim.json. `simulations`
+    default: all three, bullet where PyBullet is installed."""
     if num_envs < 1:
         raise ValueError(f"--num-envs must be at least 1, got {num_envs}")
     if not seconds > 0:
@@ -90,6 +98,12 @@ def sim2sim(
     unknown = [c for c in names if c not in CONDITIONS]
     if unknown:
         raise ValueError(f"unknown conditions {unknown}; known: {list(CONDITIONS)}")
+    if simulations is None:
+        simulations = SIMULATIONS if importlib.util.find_spec("pybullet") else SIMULATIONS[:2]
+        if "bullet" not in simulations and progress:
+            progress("[sim2sim] PyBullet is not installed (pip install 'skoop[bullet]'): no second-engine column")
+    for simulation in simulations:
+        simulation_overrides(run, simulation)  # an unknown name fails before any episode runs
     vx, vy, turn = COMMANDS[run.cfg.task]
     common = [
         "env.randomization.enabled=false",
@@ -107,7 +121,11 @@ def sim2sim(
     for simulation in simulations:
         sim_over = simulation_overrides(run, simulation)
         result["grid"][simulation] = {"settings": sim_over}
+        skip, why = NOT_APPLICABLE.get(simulation, (set(), ""))
         for name in names:
+            if name in skip:
+                result["grid"][simulation][name] = {"not_applicable": why}
+                continue
             if progress:
                 progress(f"[sim2sim] {run.label}: {simulation} simulation, {name}")
             env_cfg = eval_env_config(run.cfg, num_envs, seed, overrides=common + sim_over + CONDITIONS[name])
@@ -132,6 +150,9 @@ def format_result(r: dict) -> str:
         lines.append(f"  {simulation} simulation        MSE v_xy    MSE w_z   survived   mean length")
         for name, g in grid.items():
             if name == "settings":
+                continue
+            if "not_applicable" in g:
+                lines.append(f"    {name:<20} {'n/a (' + g['not_applicable'] + ')':>9}")
                 continue
             lines.append(
                 f"    {name:<20} {g['mse_v_xy']:>9.4f} {g['mse_w_z']:>10.4f} {100 * g['survived']:>9.0f} % "

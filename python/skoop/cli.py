@@ -249,7 +249,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from skoop.eval.report import report
 
-    path = report([Path(r) for r in args.runs], Path(args.out))
+    path = report([Path(r) for r in args.runs], Path(args.out), paper=args.paper)
     print(f"wrote {path} (and its plots)")
     return 0
 
@@ -435,6 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="Markdown tables (mean +- std over seeds) and PNG plots from runs")
     p.add_argument("runs", nargs="+", metavar="RUNS", help="run directories or directories above them")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--paper", action="store_true", help="set the paper's published numbers beside ours")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("play", help="render a rollout of the policy to MP4 or GIF (offscreen OpenGL)")

@@ -31,9 +31,32 @@ def test_report_from_two_seeds(runs, tmp_path, capsys):
     row = next(line for line in md.splitlines() if line.startswith("| skoop | left |"))
     assert row.split("|")[5].strip() == f"{np.mean(h_step):.3g} ± {np.std(h_step):.2g}"
     assert f"`skoop eval {seeds[1]}`" in md  # named as missing, not invented
-    for png in ("stand-dance_reward.png", "stand-dance_eigenvalues.png", "stand-dance_skoop_joint_angles.png"):
+    pngs = ["stand-dance_eigenvalues.png", "stand-dance_skoop_joint_angles.png"]
+    pngs += [f"stand-dance_{c}{x}.png" for c in ("reward", "length") for x in ("", "_time")]  # iterations, wall time
+    for png in pngs:
         assert is_png(out / png), png
         assert f"]({png})" in md
+    lengths = [read_scalars(r)["Training/mean_episode_length"][1][-1] for r in seeds]
+    row = next(line for line in md.splitlines() if line.startswith("| skoop | 0, 1 |"))
+    assert row.split("|")[5].strip() == f"{np.mean(lengths):.3g} ± {np.std(lengths):.2g}"
+    assert "paper" not in md
+
+
+def test_the_papers_numbers_beside_ours(runs, tmp_path):
+    from skoop.eval import paper
+
+    run = runs["stand-dance"][0]
+    assert main(["analyze", str(run), "--episodes", "2", "--num-envs", "2"]) == 0
+    assert main(["eval", str(run), "--episodes", "2", "--num-envs", "2", "--gait-window", "0,25"]) == 0
+    out = tmp_path / "report"
+    assert main(["report", str(run), "--out", str(out), "--paper"]) == 0
+    lines = (out / "report.md").read_text().splitlines()
+    gait = next(line for line in lines if line.startswith("| skoop |") and "paper" not in line and "/" in line)
+    assert gait.rstrip(" |").endswith(" | ".join(paper.GAIT["skoop"]))
+    koopman = [
+        line for line in lines if line.startswith("| skoop |") and paper.KOOPMAN["stand-dance", "ecdae"][0] in line
+    ]
+    assert len(koopman) == 1 and koopman[0].rstrip(" |").endswith(" | ".join(paper.KOOPMAN["stand-dance", "ecdae"]))
 
 
 def test_an_analysis_in_older_units_is_left_out_and_named(runs, tmp_path):

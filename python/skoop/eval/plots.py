@@ -77,18 +77,28 @@ def eigenvalues(series: list[tuple[str, np.ndarray]], path: Path, title: str) ->
 
 
 def curves_with_bands(
-    curves: dict[str, list[tuple[np.ndarray, np.ndarray]]], path: Path, title: str, xlabel: str, ylabel: str
+    curves: dict[str, list[tuple[np.ndarray, np.ndarray]]],
+    path: Path,
+    title: str,
+    xlabel: str,
+    ylabel: str,
+    grid: bool = False,
 ) -> Path:
-    """One line per label: the mean over its runs (seeds) on the iterations
-    all of them logged, with a +-1 std band."""
+    """One line per label: the mean over its runs (seeds) on the steps all of
+    them logged, with a +-1 std band; with `grid` (x values no two runs share,
+    such as wall time), on 200 points of the span they all cover."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.2))
     for label, runs in curves.items():
         if not runs:
             continue
-        common = runs[0][0]
-        for steps, _ in runs[1:]:
-            common = np.intersect1d(common, steps)
+        if grid:
+            lo, hi = max(s[0] for s, _ in runs), min(s[-1] for s, _ in runs)
+            common = np.linspace(lo, hi, 200) if hi > lo else np.zeros(0)
+        else:
+            common = runs[0][0]
+            for steps, _ in runs[1:]:
+                common = np.intersect1d(common, steps)
         if common.size == 0:
             continue
         values = np.stack([np.interp(common, s, v) for s, v in runs])
@@ -99,6 +109,7 @@ def curves_with_bands(
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:  # runs too short to span a grid draw no line
+        ax.legend(fontsize=8)
     ax.set_title(title)
     return _save(fig, path)

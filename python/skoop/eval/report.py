@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from skoop.eval import paper as PAPER
 from skoop.eval import plots
 from skoop.eval.analyze import ANALYZE_FORMAT
 from skoop.eval.evaluate import GAIT_WINDOW
@@ -24,7 +25,12 @@ from skoop.rl.config import VARIANTS, read_settings
 from skoop.rl.train import checkpointed_iterations
 
 REWARD_TAG = "Training/mean_reward"
+LENGTH_TAG = "Training/mean_episode_length"
+# rsl-rl-lib logs these two against whole seconds of the run's wall time as well
+REWARD_TIME_TAG = REWARD_TAG + "/time"
+LENGTH_TIME_TAG = LENGTH_TAG + "/time"
 SUCCESS_TAG = "episode/success"
+TAGS = (REWARD_TAG, LENGTH_TAG, REWARD_TIME_TAG, LENGTH_TIME_TAG, SUCCESS_TAG)
 
 
 @dataclass
@@ -52,9 +58,7 @@ def find_runs(paths: list[Path]) -> list[Path]:
     return sorted(set(found))
 
 
-def read_scalars(
-    run_dir: Path, tags: tuple[str, ...] = (REWARD_TAG, SUCCESS_TAG)
-) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def read_scalars(run_dir: Path, tags: tuple[str, ...] = TAGS) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
@@ -138,8 +142,30 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
 
 
-def report(paths: list[Path], out: Path) -> Path:
-    """Write out/report.md and its PNGs; returns the Markdown's path."""
+def _final(r: RunRecord, tag: str) -> float:
+    return float(r.scalars[tag][1][-1]) if tag in r.scalars else np.nan
+
+
+def _training_plots(task: str, order: list[str], algos, out: Path) -> list[str]:
+    """Return and episode length against iterations and against wall time (the paper's Fig. 4)."""
+    md = []
+    for tag, time_tag, name, what in (
+        (REWARD_TAG, REWARD_TIME_TAG, "reward", "mean return (clipped reward sum)"),
+        (LENGTH_TAG, LENGTH_TIME_TAG, "length", "mean episode length [steps]"),
+    ):
+        pngs = []
+        for t, suffix, xlabel, grid in ((tag, "", "iteration", False), (time_tag, "_time", "wall time [s]", True)):
+            curves = {a: [r.scalars[t] for r in algos[a] if t in r.scalars] for a in order}
+            if any(curves.values()):
+                png = out / f"{task}_{name}{suffix}.png"
+                pngs.append(plots.curves_with_bands(curves, png, f"{task}: {what}", xlabel, what, grid))
+        md += [" ".join(f"![{name} curves]({png.name})" for png in pngs), ""] if pngs else []
+    return md
+
+
+def report(paths: list[Path], out: Path, paper: bool = False) -> Path:
+    """Write out/report.md and its PNGs; returns the Markdown's path. With
+    `paper`, the paper's published numbers (eval/paper.py) stand beside ours."""
     records = [load_record(p) for p in find_runs(paths)]
     out.mkdir(parents=True, exist_ok=True)
     by_task: dict[str, dict[str, list[RunRecord]]] = defaultdict(lambda: defaultdict(list))
@@ -161,20 +187,21 @@ def report(paths: list[Path], out: Path) -> Path:
         rows = []
         for a in order:
             rs = algos[a]
-            finals = [r.scalars[REWARD_TAG][1][-1] if REWARD_TAG in r.scalars else np.nan for r in rs]
             iters = [_iterations(r.path) for r in rs]
-            rows.append([a, ", ".join(str(r.seed) for r in rs), "/".join(sorted(set(iters))), format_mean_std(finals)])
-        md += ["### Training", ""] + _table(["variant", "seeds", "iterations", "final mean return"], rows) + [""]
-        curves = {a: [r.scalars[REWARD_TAG] for r in algos[a] if REWARD_TAG in r.scalars] for a in order}
-        if any(curves.values()):
-            png = plots.curves_with_bands(
-                curves,
-                out / f"{task}_reward.png",
-                f"{task}: mean episode return",
-                "iteration",
-                "mean return (clipped reward sum)",
+            minutes = [r.scalars[REWARD_TIME_TAG][0][-1] / 60 if REWARD_TIME_TAG in r.scalars else np.nan for r in rs]
+            rows.append(
+                [
+                    a,
+                    ", ".join(str(r.seed) for r in rs),
+                    "/".join(sorted(set(iters))),
+                    format_mean_std([_final(r, REWARD_TAG) for r in rs]),
+                    format_mean_std([_final(r, LENGTH_TAG) for r in rs]),
+                    format_mean_std(minutes),
+                ]
             )
-            md += [f"![reward curves]({png.name})", ""]
+        header = ["variant", "seeds", "iterations", "final mean return", "final episode length", "wall time [min]"]
+        md += ["### Training", ""] + _table(header, rows) + [""]
+        md += _training_plots(task, order, algos, out)
         # evaluation
         if any("eval" in r.results for rs in algos.values() for r in rs):
             if task == "push-door":
@@ -203,6 +230,12 @@ def report(paths: list[Path], out: Path) -> Path:
                     ]
                     for a in order
                 ]
+                if paper:  # Table I: no TTC or CoT there
+                    rows += [
+                        [f"{a} (paper)", *sr[:3], "n/a", "n/a", *sr[3:]]
+                        for a, sr in PAPER.PUSH_DOOR.items()
+                        if a in algos
+                    ]
             else:
                 header = ["variant", "return right", "return left", "MSE v_xy", "MSE w_z"]
                 rows = [
@@ -223,6 +256,9 @@ def report(paths: list[Path], out: Path) -> Path:
                     + [_sides(algos[a], "gait", k) for k in ("phase_mae", "delta_theta", "delta_theta_diff", "envs")]
                     for a in order
                 ]
+                if paper:  # Table II, its five seeds' mean over both turns
+                    header += ["paper: phase MAE", "paper: Δθ", "paper: Δθ_diff"]
+                    rows = [row + list(PAPER.GAIT.get(a, ("n/a",) * 3)) for a, row in zip(order, rows, strict=True)]
                 md += (
                     ["### Gait (rear hip pitch and knee, steady-state window), right turn / left turn", ""]
                     + _table(header, rows)
@@ -267,6 +303,12 @@ def report(paths: list[Path], out: Path) -> Path:
                 ]
                 for a in koop
             ]
+            if paper:  # Table III, by autoencoder kind
+                header += ["paper: \\|λ(A)\\|max", "paper: κ(C)", "paper: rank(C)/n"]
+                rows = [
+                    row + list(PAPER.KOOPMAN.get((task, str(VARIANTS[a].koopman)), ("n/a",) * 3))
+                    for a, row in zip(koop, rows, strict=True)
+                ]
             md += (
                 ["### Koopman model (`skoop analyze`)", "", "κ(C) is ∞ when rank(C) < n.", ""]
                 + _table(header, rows)
@@ -297,6 +339,12 @@ def report(paths: list[Path], out: Path) -> Path:
                         + [_cell(algos[a], "analyze", "invariant_mode", side, k) for k in ("removed", "only")]
                     )
             md += ["Mean squared prediction errors, states in their own units:", ""] + _table(header, rows) + [""]
+            if paper and task == "push-door":
+                kinds = sorted({str(VARIANTS[a].koopman) for a in koop})
+                metrics = list(PAPER.PUSH_DOOR_PREDICTION["ecdae"])
+                rows = [[k] + [PAPER.PUSH_DOOR_PREDICTION[k].get(c, "n/a") for c in metrics] for k in kinds]
+                md += ["The paper's Table IV (push door, 5 seeds, H = 5):", ""]
+                md += _table(["autoencoder", *metrics], rows) + [""]
             series = []
             for a in koop:
                 r0 = next(r for r in algos[a] if "analyze" in r.results)
@@ -330,7 +378,14 @@ def report(paths: list[Path], out: Path) -> Path:
                     ]
                     for c in conds
                 ]
-                md += [f"{simulation} simulation", ""] + _table(["condition"] + columns, rows) + [""]
+                header = ["condition"] + columns
+                if paper and "skoop" in s2s:  # Table V: SKooP in its training simulator and in MuJoCo
+                    engine = "isaac gym" if simulation == "training" else "mujoco"
+                    header.append(f"paper: skoop in {'Isaac Gym' if engine == 'isaac gym' else 'MuJoCo'}")
+                    for row, c in zip(rows, conds, strict=True):
+                        cell = PAPER.SIM2SIM.get(c, {}).get(engine)
+                        row.append(f"{cell[0]} / {cell[1]}" if cell else "n/a")
+                md += [f"{simulation} simulation", ""] + _table(header, rows) + [""]
     if missing:
         md += (
             [

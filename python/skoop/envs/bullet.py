@@ -66,18 +66,9 @@ _GEOM_TYPES = {
 }
 
 
-def _import_pybullet():
-    try:
-        import pybullet
-        from pybullet_utils import bullet_client
-    except ImportError as e:
-        raise ImportError("env.engine=bullet needs PyBullet: pip install 'skoop[bullet]'") from e
-    return pybullet, bullet_client
-
-
 @contextlib.contextmanager
 def _quiet_stdout():
-    """Bullet's C code prints to the process's stdout when a world is made."""
+    """Bullet's C code prints to the process's stdout as each world is made."""
     sys.stdout.flush()
     saved = os.dup(1)
     with open(os.devnull, "w") as devnull:
@@ -87,6 +78,15 @@ def _quiet_stdout():
     finally:
         os.dup2(saved, 1)
         os.close(saved)
+
+
+def _import_pybullet():
+    try:
+        import pybullet
+        from pybullet_utils import bullet_client
+    except ImportError as e:
+        raise ImportError("env.engine=bullet needs PyBullet: pip install 'skoop[bullet]'") from e
+    return pybullet, bullet_client
 
 
 def _xyzw(wxyz: np.ndarray) -> list[float]:

@@ -61,17 +61,37 @@ def imported_top_level_modules() -> dict[str, set[str]]:
     return found
 
 
-def declared_requirements() -> set[str]:
-    """skoop's required distributions (not its extras), normalised names."""
+def declared_requirements(extras: bool = False) -> set[str]:
+    """skoop's required distributions (with `extras`: those of its extras
+    instead), normalised names."""
     import importlib.metadata as md
     import re as _re
 
     names = set()
     for req in md.requires("skoop") or []:
-        if "extra ==" in req:
+        if ("extra ==" in req) != extras:
             continue
         names.add(_re.split(r"[ ;<>=!~\[]", req, maxsplit=1)[0].lower().replace("_", "-"))
     return names
+
+
+def imported_at_import_time(path) -> set[str]:
+    """Top-level modules a file imports when it is imported itself (module
+    scope, including its if/try blocks; not inside functions or classes)."""
+    import ast
+
+    found: set[str] = set()
+    todo = list(ast.parse(path.read_text(), str(path)).body)
+    while todo:
+        node = todo.pop()
+        if isinstance(node, ast.Import):
+            found |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.add(node.module.split(".")[0])
+        elif isinstance(node, (ast.If, ast.Try, ast.With)):
+            todo += [*node.body, *getattr(node, "orelse", []), *getattr(node, "finalbody", [])]
+            todo += [n for h in getattr(node, "handlers", []) for n in h.body]
+    return found
 
 
 def test_every_imported_module_is_a_declared_dependency():
@@ -81,12 +101,14 @@ def test_every_imported_module_is_a_declared_dependency():
     import importlib.metadata as md
 
     providers = md.packages_distributions()
-    declared = declared_requirements()
+    declared, optional = declared_requirements(), declared_requirements(extras=True)
     undeclared = {}
     for module, files in imported_top_level_modules().items():
         dists = {d.lower().replace("_", "-") for d in providers.get(module, [])}
         assert dists, f"{module} (imported by {sorted(files)}) is installed by no distribution here"
-        if not dists & declared:
+        # an extra's module (pybullet) only where it is imported on use, so that skoop imports without it
+        lazy = not any(module in imported_at_import_time(ROOT / f) for f in files)
+        if not dists & declared and not (dists & optional and lazy):
             undeclared[module] = (sorted(dists), sorted(files))
     for module, dists in IMPLICIT.items():
         missing = [d for d in dists if d not in declared]

@@ -114,7 +114,7 @@ def _expected(r: RunRecord) -> list[tuple[str, str]]:
         out.append(("analyze", "analyze"))
     if r.task == "push-door":
         out.append(("eval --ood", "eval_ood"))
-    if r.task == "stand-dance":
+    if r.task == "stand-dance" and r.algo == "skoop":  # the paper's Table V is SKooP's; others where measured
         out.append(("sim2sim", "sim2sim"))
     return out
 

@@ -47,20 +47,20 @@ KOOPMAN = {
 PUSH_DOOR_PREDICTION = {
     "cdae": {
         "reconstruction": "1.503 ± 0.153",
-        "latent_one_step": "0.283 ± 0.014",
-        "state_h_step right": "2.144 ± 0.078",
-        "state_h_step left": "3.150 ± 0.143",
+        "1-step latent": "0.283 ± 0.014",
+        "H-step state, right": "2.144 ± 0.078",
+        "H-step state, left": "3.150 ± 0.143",
     },
     "ecdae": {
         "reconstruction": "1.245 ± 0.152",
-        "latent_one_step": "0.274 ± 0.017",
-        "state_h_step right": "1.778 ± 0.153",
-        "state_h_step left": "1.848 ± 0.196",
-        "invariant |λ|": "1.000 ± 0.003",
-        "removed right": "3.054 ± 1.047",
-        "removed left": "3.524 ± 1.403",
-        "only right": "3.186 ± 1.265",
-        "only left": "3.555 ± 1.549",
+        "1-step latent": "0.274 ± 0.017",
+        "H-step state, right": "1.778 ± 0.153",
+        "H-step state, left": "1.848 ± 0.196",
+        "invariant mode's λ": "1.000 ± 0.003",
+        "inv. mode removed, right": "3.054 ± 1.047",
+        "inv. mode removed, left": "3.524 ± 1.403",
+        "inv. mode only, right": "3.186 ± 1.265",
+        "inv. mode only, left": "3.555 ± 1.549",
     },
 }
 

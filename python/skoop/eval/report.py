@@ -119,11 +119,15 @@ def _expected(r: RunRecord) -> list[tuple[str, str]]:
     return out
 
 
-def _iterations(run_dir: Path) -> str:
+def _iterations(r: RunRecord) -> str:
+    """Iterations trained: from the checkpoint, or the curves of a run kept without one."""
     try:
-        return str(checkpointed_iterations(run_dir))
+        done = checkpointed_iterations(r.path)
     except ValueError:
         return "?"
+    if done == 0 and REWARD_TAG in r.scalars:
+        done = int(r.scalars[REWARD_TAG][0][-1]) + 1
+    return str(done)
 
 
 def _sides(records: list[RunRecord], *keys, scale: float = 1.0, digits: int = 3) -> str:
@@ -187,7 +191,7 @@ def report(paths: list[Path], out: Path, paper: bool = False) -> Path:
         rows = []
         for a in order:
             rs = algos[a]
-            iters = [_iterations(r.path) for r in rs]
+            iters = [_iterations(r) for r in rs]
             minutes = [r.scalars[REWARD_TIME_TAG][0][-1] / 60 if REWARD_TIME_TAG in r.scalars else np.nan for r in rs]
             rows.append(
                 [

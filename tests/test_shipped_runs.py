@@ -1,4 +1,5 @@
-"""The trained runs kept in results/cpu/runs still behave as recorded.
+"""The trained runs kept in results/cpu still behave as recorded, and the
+shipped report is what `skoop report` writes from the shipped sweeps.
 
 scripts/ship-run evaluates each run as it copies it (eval/eval.json, 64
 episodes a side). Here each run, copied elsewhere (nothing in it may depend
@@ -19,8 +20,12 @@ import pytest
 
 from skoop.eval.evaluate import evaluate
 
-ROOT = Path(__file__).resolve().parents[1] / "results" / "cpu" / "runs"
+REPO = Path(__file__).resolve().parents[1]
+ROOT = REPO / "results" / "cpu" / "runs"
+SWEEPS = REPO / "results" / "cpu" / "sweeps"
+# the runs with a model: the recipe issue's, and the sweeps' headline seeds
 RUNS = sorted(p.parents[1] for p in ROOT.glob("*/*/seed*/eval/eval.json"))
+RUNS += sorted(p.parent for p in SWEEPS.glob("*/*/seed*/latest.pt"))
 TASKS = ("stand-dance", "walk-slope", "push-door")
 EPISODES = 16  # per check: a few seconds of CPU for short episodes, under a minute for full ones
 SIGMAS = 4.0  # the allowance on a difference of two sample means, in standard errors
@@ -32,7 +37,7 @@ def test_skoop_is_shipped_for_every_task():
     assert not missing, f"no shipped skoop run with a recorded eval for {missing} under {ROOT}"
 
 
-@pytest.mark.parametrize("run_dir", RUNS, ids=[str(r.relative_to(ROOT)) for r in RUNS])
+@pytest.mark.parametrize("run_dir", RUNS, ids=[str(r.relative_to(REPO / "results" / "cpu")) for r in RUNS])
 def test_a_shipped_run_still_behaves_as_recorded(run_dir, tmp_path):
     copy = tmp_path / "run"
     shutil.copytree(run_dir, copy, ignore=shutil.ignore_patterns("eval"))
@@ -46,3 +51,13 @@ def test_a_shipped_run_still_behaves_as_recorded(run_dir, tmp_path):
             f"{'/'.join(run_dir.parts[-3:])}: mean {name} {got[f'mean_{name}']:.3f} over {EPISODES} episodes, "
             f"recorded {mean:.3f} +- {std:.3f} over {recorded['episodes']} (allowed difference {allowance:.3f})"
         )
+
+
+def test_the_shipped_report_is_what_skoop_report_writes_from_the_shipped_sweeps(tmp_path, monkeypatch):
+    from skoop.eval.report import report
+
+    monkeypatch.chdir(REPO)  # the report names runs by the paths it was given
+    written = report([SWEEPS.relative_to(REPO)], tmp_path, paper=True).read_text()
+    assert written == (REPO / "results" / "cpu" / "report.md").read_text(), (
+        "results/cpu/report.md is out of date: skoop report results/cpu/sweeps --out results/cpu --paper"
+    )

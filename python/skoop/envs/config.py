@@ -175,7 +175,7 @@ class LeggedConfig:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     # the physics engine: MuJoCo (training), or PyBullet for sim-to-sim
     # evaluation (envs/bullet.py; the robot on a plane; pip install 'skoop[bullet]')
-    engine: str = "mujoco"
+    engine: Literal["mujoco", "bullet"] = "mujoco"
 
     def mirrored(self) -> LeggedConfig:
         """The configuration of the mirrored task (its sagittal mirror image):

@@ -4,7 +4,7 @@ Command tracking of stand-dance (v = 0, the heading target turning by +pi/2
 every 10 s) under one changed condition at a time: friction 0.4 and 1.0, base
 mass +0.5 kg, pushes of 0.3 m/s, joint armature 0.002 and 0.005, next to the
 nominal physics (randomisation off, so only the named condition changes). Each
-condition runs in two simulations:
+condition runs in three simulations:
 
 - ``training``: the run's own simulator settings;
 - ``different``: a deliberately different one, 0.002 s steps with RK4, an

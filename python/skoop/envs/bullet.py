@@ -46,6 +46,8 @@ import tempfile
 import mujoco
 import numpy as np
 
+from skoop.envs.sim import BatchedSim
+
 #: the model fields a task may edit per env (BatchedSim.expand) that this engine models
 PER_ENV_FIELDS = (
     "geom_friction",
@@ -99,17 +101,6 @@ def _wxyz(xyzw) -> np.ndarray:
     return np.array([w, x, y, z])
 
 
-def _rotation(xyzw) -> np.ndarray:
-    x, y, z, w = xyzw
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def robot_root(model: mujoco.MjModel) -> int:
     """The body carrying the model's one free joint (the robot's base)."""
     free = [j for j in range(model.njnt) if model.jnt_type[j] == int(mujoco.mjtJoint.mjJNT_FREE)]
@@ -126,8 +117,10 @@ def robot_bodies(model: mujoco.MjModel, root: int) -> list[int]:
 def urdf(model: mujoco.MjModel, body_mass: np.ndarray, body_ipos: np.ndarray) -> str:
     """The robot subtree of `model` as a URDF, with these masses and centres of
     mass (one env's). A body's URDF link frame is its MuJoCo body frame."""
+    pybullet, _ = _import_pybullet()
     root = robot_root(model)
-    rpy = lambda wxyz: " ".join(f"{v:.17g}" for v in _euler(wxyz))  # noqa: E731
+    # URDF's fixed-axis roll, pitch, yaw of a MuJoCo (w, x, y, z) rotation
+    rpy = lambda wxyz: " ".join(f"{v:.17g}" for v in pybullet.getEulerFromQuaternion(_xyzw(wxyz)))  # noqa: E731
     xyz = lambda v: " ".join(f"{float(c):.17g}" for c in v)  # noqa: E731
     lines = [f'<robot name="{model.body(root).name}">']
     for b in robot_bodies(model, root):
@@ -179,15 +172,6 @@ def urdf(model: mujoco.MjModel, body_mass: np.ndarray, body_ipos: np.ndarray) ->
         )
     lines.append("</robot>")
     return "\n".join(lines)
-
-
-def _euler(wxyz: np.ndarray) -> tuple[float, float, float]:
-    """URDF's fixed-axis roll, pitch, yaw of a (w, x, y, z) rotation."""
-    w, x, y, z = (float(v) for v in wxyz / np.linalg.norm(wxyz))
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return roll, pitch, yaw
 
 
 def restitution_of(damping_ratio: np.ndarray) -> np.ndarray:
@@ -289,9 +273,7 @@ class BulletSim:
             out.append((kind, adr, obj))
         return out
 
-    def sensor_slice(self, name: str) -> slice:
-        s = self.model.sensor(name)
-        return slice(int(s.adr[0]), int(s.adr[0] + s.dim[0]))
+    sensor_slice = BatchedSim.sensor_slice  # it reads the model only
 
     def expand(self, field: str) -> np.ndarray:
         """A (num_envs, ...) array of a model field with per-env values, read at
@@ -311,7 +293,7 @@ class BulletSim:
             if built is None or not (np.array_equal(built[0], mass[i]) and np.array_equal(built[1], ipos[i])):
                 self._build(i)
             self._apply_contact_properties(i)
-        self._pull_all()
+        self._sync(range(self.num_envs))
 
     def _build(self, i: int) -> None:
         c, p = self.clients[i], self.p
@@ -361,7 +343,7 @@ class BulletSim:
         body_orn = _xyzw(q[3:7])
         com, com_orn = c.multiplyTransforms(q[0:3].tolist(), body_orn, inertial_pos, inertial_orn)
         c.resetBasePositionAndOrientation(robot, com, com_orn)
-        rot = _rotation(body_orn)
+        rot = self._matrix(body_orn)
         omega = rot @ v[3:6]  # MuJoCo: body frame; Bullet: world
         v_com = v[0:3] + np.cross(omega, rot @ np.asarray(inertial_pos))
         c.resetBaseVelocity(robot, v_com.tolist(), omega.tolist())
@@ -377,7 +359,7 @@ class BulletSim:
         inv_pos, inv_orn = c.invertTransform(inertial_pos, inertial_orn)
         origin, orn = c.multiplyTransforms(com, com_orn, inv_pos, inv_orn)
         v_com, omega = (np.asarray(x) for x in c.getBaseVelocity(robot))
-        rot = _rotation(orn)
+        rot = self._matrix(orn)
         q, v = self.qpos[i], self.qvel[i]
         q[0:3], q[3:7] = origin, _wxyz(orn)
         v[0:3] = v_com - np.cross(omega, rot @ np.asarray(inertial_pos))
@@ -398,7 +380,7 @@ class BulletSim:
                     s = c.getLinkState(robot, link, computeLinkVelocity=1, computeForwardKinematics=1)
                     w = np.asarray(s[7])
                     pos = np.asarray(s[4])
-                    frames[body] = (pos, _rotation(s[5]), np.asarray(s[6]) + np.cross(w, pos - np.asarray(s[0])), w)
+                    frames[body] = (pos, self._matrix(s[5]), np.asarray(s[6]) + np.cross(w, pos - np.asarray(s[0])), w)
             return frames[body]
 
         sd = self.sensordata[i]
@@ -418,10 +400,14 @@ class BulletSim:
             offset = r @ m.site_pos[obj]
             sd[adr : adr + 3] = {"pos": pos + offset, "linvel": lin + np.cross(w, offset), "angvel": w}[kind]
 
-    def _pull_all(self) -> None:
-        for i in range(self.num_envs):
-            self._push(i)
-            self._pull(i)
+    def _sync(self, ids) -> None:
+        """Bullet takes envs `ids`' arrays, and the arrays its state and sensors."""
+        for i in ids:
+            self._push(int(i))
+            self._pull(int(i))
+
+    def _matrix(self, xyzw) -> np.ndarray:
+        return np.reshape(self.p.getMatrixFromQuaternion(xyzw), (3, 3))
 
     def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Reset envs `ids` to the given state."""
@@ -429,9 +415,7 @@ class BulletSim:
             return
         self.qpos[ids] = qpos
         self.qvel[ids] = qvel
-        for i in ids:
-            self._push(int(i))
-            self._pull(int(i))
+        self._sync(ids)
 
     # ------------------------------------------------------------------ stepping
 

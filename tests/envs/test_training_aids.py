@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 
 from skoop.envs import LeggedTask, make_task, task_config
+from skoop.envs.mirroring import mirror_env
 from skoop.envs.tasks.stand_dance import StandDance
 from skoop.robots import get_robot
+from skoop.symmetry import C2
 
 
 def stand_dance(n=4, **env):
@@ -161,3 +163,74 @@ def test_every_task_stands_toward_its_upright_reward(name):
     np.testing.assert_allclose(np.linalg.norm(u, axis=1), 1.0)
     lean = cfg.upright_lean
     np.testing.assert_allclose(u[:, 2] / np.hypot(u[:, 0], u[:, 1]), 1.0 / lean)
+
+
+def with_gait_prior(name="stand-dance", n=4, thigh=-0.4, calf=0.7, ramp_steps=20):
+    cfg = task_config(name)
+    cfg.num_envs = n
+    cfg.gait_prior.thigh, cfg.gait_prior.calf, cfg.gait_prior.ramp_steps = thigh, calf, ramp_steps
+    return make_task(name, cfg)
+
+
+def rear_joint(task, leg, kind):
+    return task.robot.joint_names.index(f"{leg}_{kind}")
+
+
+def test_the_gait_prior_is_off_by_default_and_in_the_first_steps():
+    task = stand_dance()
+    task.episode_step[:] = 200
+    assert not np.any(task.gait_prior())
+    prior = with_gait_prior()
+    prior.gait_index[:] = 0.75  # RL at the top of its swing
+    prior.episode_step[:] = prior.cfg.allow_contact_steps  # rising: its own job
+    assert not np.any(prior.gait_prior())
+
+
+def test_the_gait_prior_lifts_the_swinging_rear_leg_on_feet_clearance_profile():
+    task = with_gait_prior()
+    g, start = task.cfg.gait_prior, task.cfg.allow_contact_steps
+    task.gait_index[:] = [0.75, 0.25, 0.875, 0.75]  # RL's phase; RR's is half a cycle on
+    task.episode_step[:] = [start + g.ramp_steps] * 3 + [start + g.ramp_steps // 2]
+    offsets = task.gait_prior()
+    rl_thigh, rl_calf = rear_joint(task, "RL", "thigh"), rear_joint(task, "RL", "calf")
+    rr_thigh, rr_calf = rear_joint(task, "RR", "thigh"), rear_joint(task, "RR", "calf")
+    np.testing.assert_allclose(offsets[0, [rl_thigh, rl_calf, rr_thigh, rr_calf]], [-0.4, 0.7, 0.0, 0.0])
+    np.testing.assert_allclose(offsets[1, [rl_thigh, rl_calf, rr_thigh, rr_calf]], [0.0, 0.0, -0.4, 0.7])
+    np.testing.assert_allclose(offsets[2, [rl_thigh, rl_calf]], [-0.2, 0.35])  # halfway down
+    np.testing.assert_allclose(offsets[3, [rl_thigh, rl_calf]], [-0.2, 0.35])  # halfway up the ramp
+    others = np.ones(task.nj, bool)
+    others[[rl_thigh, rl_calf, rr_thigh, rr_calf]] = False
+    assert not np.any(offsets[:, others])
+    # and it reaches the position targets of every sub-step
+    task.actions[:] = task.last_actions[:] = task.older_actions[:] = 0.3
+    targets = task._control_sequence()
+    policy_part = task.default_q + task.robot.action_scale * 0.3
+    np.testing.assert_allclose(targets - policy_part, np.broadcast_to(offsets[:, None, :], targets.shape))
+
+
+def test_the_gait_prior_is_equivariant():
+    for name in ("stand-dance", "push-door"):
+        task = with_gait_prior(name, n=8)
+        task.gait_index[:] = np.random.default_rng(0).uniform(0, 1, 8)
+        task.episode_step[:] = [31, 40, 45, 60, 100, 35, 50, 90]
+        src, dst = np.arange(4), np.arange(4, 8)
+        mirror_env(task, src, dst)
+        act = task.representations(C2)["actions"]
+        offsets = task.gait_prior()
+        assert np.abs(offsets[src]).max() > 0.1
+        np.testing.assert_allclose(offsets[dst], act.act(1, offsets[src]), atol=1e-12)
+
+
+def test_the_door_lifts_its_rear_feet_on_its_own_profile():
+    task = with_gait_prior("push-door", n=2)
+    task.gait_index[:] = [0.25, 0.75]  # sin 2 pi phi = +1: RL's turn, -1: RR's
+    task.episode_step[:] = 200
+    offsets = task.gait_prior()
+    assert offsets[0, rear_joint(task, "RL", "calf")] == pytest.approx(0.7)
+    assert offsets[0, rear_joint(task, "RR", "calf")] == 0.0
+    assert offsets[1, rear_joint(task, "RR", "calf")] == pytest.approx(0.7)
+
+
+def test_a_gait_prior_without_a_ramp_is_refused():
+    with pytest.raises(ValueError, match="gait_prior.ramp_steps"):
+        with_gait_prior(ramp_steps=0)

@@ -93,6 +93,29 @@ class AssistConfig:
 
 
 @dataclass
+class GaitPriorConfig:
+    """A CPU training aid, off in the paper's presets (it changes what an action
+    means, so it is a task change): the rear thighs' and calves' position
+    targets get a stepping motion on the task's gait clock, the swing-height
+    profile its feet_clearance asks for, from `allow_contact_steps` on (growing
+    over `ramp_steps`). With point feet, balance on two legs needs steps, and
+    PPO at CPU scale never finds them (README "What was tried"); with this prior
+    the policy starts out stepping in place and learns where to put the feet.
+    Part of the controller, so evaluation keeps it: a run trained with it is
+    evaluated with it. The joint offsets are per robot (the preset sets them):
+    for the Cyberdog 2 standing on its rear legs, thigh -0.45 and calf +0.8 rad
+    lift a foot by about 5 cm (the position Jacobian of its foot site)."""
+
+    thigh: float = 0.0  # rad added to a rear thigh's target at the top of its swing; 0 and calf 0: off
+    calf: float = 0.0  # rad added to a rear calf's target at the top of its swing
+    ramp_steps: int = 20
+
+    @property
+    def on(self) -> bool:
+        return bool(self.thigh or self.calf)
+
+
+@dataclass
 class PenaltyWeights:
     """The penalties every task shares (TASKS.md), multiplied by dt in the env;
     a task's reward weights extend this with its own terms. 0 disables a term."""
@@ -165,6 +188,7 @@ class LeggedConfig:
     # only after every episode has learnt to rise. Evaluation never restarts.
     restart_from_standing: float = 0.0
     assist: AssistConfig = field(default_factory=AssistConfig)
+    gait_prior: GaitPriorConfig = field(default_factory=GaitPriorConfig)
     eval_mode: bool = False  # no pushes, no observation noise, no curricula, no CoM offset
     ood_orientation_deg: float = 0.0  # initial roll, pitch, yaw each + U(+-this) (paper: 15)
     # overrides for robustness tests (None: use the randomisation)

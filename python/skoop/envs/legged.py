@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from skoop.envs import rewards as R
 from skoop.envs import rotations as rot
 from skoop.envs.config import LeggedConfig
 from skoop.envs.randomization import PhysicalParameters, uniform_or_midpoint
@@ -69,6 +70,8 @@ class LeggedTask:
             )
         if (a.kp or a.kd) and type(self).upright_direction is LeggedTask.upright_direction:
             raise ValueError(f"{type(self).__name__} declares no upright direction: assist.kp and assist.kd must be 0")
+        if cfg.gait_prior.ramp_steps < 1:
+            raise ValueError(f"gait_prior.ramp_steps must be at least 1, got {cfg.gait_prior.ramp_steps}")
         self.cfg, self.robot = cfg, robot
         self.rng = np.random.default_rng(cfg.seed)
         spec = robot.spec()
@@ -441,7 +444,28 @@ class LeggedTask:
         for j in range(c.decimation):
             back = np.clip(-np.floor((j - lag) / c.decimation).astype(int), 0, 2)
             seq[:, j] = np.take_along_axis(history, back[None], axis=0)[0]
-        return self.default_q + r.action_scale * seq
+        return self.default_q + r.action_scale * seq + self.gait_prior()[:, None, :]
+
+    def rear_swing_profile(self) -> np.ndarray:
+        """(N, rear legs) how far each rear foot should be lifted now, in [0, 1]:
+        the profile of the task's feet_clearance (the reference's triangle over
+        the swing half of each foot's cycle; tasks with another one override)."""
+        return R.swing_profile(self)
+
+    def gait_prior(self) -> np.ndarray:
+        """(N, nj) the gait prior's offsets to the position targets (LeggedConfig.gait_prior)."""
+        g = self.cfg.gait_prior
+        offsets = np.zeros((self.num_envs, self.nj))
+        if not g.on:
+            return offsets
+        ramp = np.clip((self.episode_step - self.cfg.allow_contact_steps) / g.ramp_steps, 0.0, 1.0)
+        lift = self.rear_swing_profile() * ramp[:, None]
+        kinds = self.robot.joint_kinds
+        for i, leg in enumerate(self.rear_legs):
+            first = self.robot.legs.index(leg) * len(kinds)
+            offsets[:, first + kinds.index("thigh")] = g.thigh * lift[:, i]
+            offsets[:, first + kinds.index("calf")] = g.calf * lift[:, i]
+        return offsets
 
     def _compute_rewards(self) -> np.ndarray:
         total = np.zeros(self.num_envs)

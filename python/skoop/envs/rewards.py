@@ -115,12 +115,17 @@ def feet_slip(t: LeggedTask) -> np.ndarray:
     return np.sum(near * slip, axis=1)
 
 
+def swing_profile(t: LeggedTask) -> np.ndarray:
+    """(N, rear legs) the reference's swing-height profile: 0 in stance (the
+    first half of a foot's cycle), rising to 1 at three quarters and back to 0."""
+    p = foot_phases(t)[:, t.rear_ids]
+    return 1.0 - np.abs(1.0 - 2.0 * np.clip(2.0 * p - 1.0, 0.0, 1.0))
+
+
 def feet_clearance(t: LeggedTask) -> np.ndarray:
     """Rear feet follow a swing-height profile while they should be in the air."""
     rear = t.rear_ids
-    p = foot_phases(t)[:, rear]
-    phase = 1.0 - np.abs(1.0 - 2.0 * np.clip(2.0 * p - 1.0, 0.0, 1.0))
-    target = 0.05 * phase + 0.02
+    target = 0.05 * swing_profile(t) + 0.02
     err = (target - t.foot_height[:, rear]) ** 2 * (1.0 - desired_contact(t)[:, rear])
     return np.sum(err, axis=1) * (t.episode_step > t.cfg.allow_contact_steps)
 

@@ -106,13 +106,19 @@ def not_too_upright(t: PushDoor) -> np.ndarray:
     return np.arccos(np.clip(t.body_x[:, 2], -1.0, 1.0)) < t.cfg.reward_shape.too_upright_angle
 
 
-def alternating_feet_clearance(t: PushDoor) -> np.ndarray:
-    """The door's feet_clearance: the rear feet lift by turns, RL on +sin 2 pi phi and RR
-    on -sin, to swing_height x the positive part over foot_clearance; after the first steps."""
-    shape = t.cfg.reward_shape
+def alternating_swing_profile(t: PushDoor) -> np.ndarray:
+    """(N, rear legs) the door's swing profile: the rear feet lift by turns, RL on
+    +sin 2 pi phi and RR on -sin (the positive part)."""
     s = np.sin(2 * np.pi * t.gait_index)
     turn = np.array([1.0 if leg == "RL" else -1.0 for leg in t.rear_legs])
-    target = shape.swing_height * np.clip(s[:, None] * turn, 0.0, None) + shape.foot_clearance
+    return np.clip(s[:, None] * turn, 0.0, None)
+
+
+def alternating_feet_clearance(t: PushDoor) -> np.ndarray:
+    """The door's feet_clearance: the rear feet follow alternating_swing_profile to
+    swing_height over foot_clearance; after the first steps."""
+    shape = t.cfg.reward_shape
+    target = shape.swing_height * alternating_swing_profile(t) + shape.foot_clearance
     return np.sum((target - t.foot_height[:, t.rear_ids]) ** 2, axis=1) * (t.episode_step > t.cfg.allow_contact_steps)
 
 
@@ -242,6 +248,9 @@ class PushDoor(LeggedTask):
     @property
     def hinge_velocity(self) -> np.ndarray:
         return self.sim.qvel[:, self.hinge_dof]
+
+    def rear_swing_profile(self) -> np.ndarray:
+        return alternating_swing_profile(self)
 
     # --- observations
 

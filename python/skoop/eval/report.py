@@ -273,9 +273,8 @@ def report(paths: list[Path], out: Path, paper: bool = False) -> Path:
                     if r0 is not None:
                         d = np.load(r0.path / "eval" / "gait_right.npz")
                         env = int(d["complete"][0]) if len(d["complete"]) else 0
-                        window = tuple(
-                            _get(r0.results, "eval", "sides", "right", "gait", "window_steps") or GAIT_WINDOW
-                        )
+                        start, stop = _get(r0.results, "eval", "sides", "right", "gait", "window_steps") or GAIT_WINDOW
+                        window = (int(start), int(stop))
                         png = plots.joint_angles(
                             d["traces"][env],
                             [str(j) for j in d["joints"]],

@@ -106,8 +106,11 @@ class RunningNormalizer(nn.Module):
             # and spreads around the common mean by its offset from it
             mats, order = self.group_matrices, self.symmetry.group.order
             images = [m @ mean for m in mats]
-            mean = sum(images) / order
-            var = sum(m.abs() @ var + (image - mean) ** 2 for m, image in zip(mats, images, strict=True)) / order
+            mean = torch.stack(images).sum(0) / order
+            var = (
+                torch.stack([m.abs() @ var + (image - mean) ** 2 for m, image in zip(mats, images, strict=True)]).sum(0)
+                / order
+            )
         # a coordinate that does not vary in the data (a flag always set, a
         # height always 0) is only centred: dividing by its ~0 std would turn
         # an unseen value of it (the mirrored door) into an input of 10^4

@@ -100,7 +100,8 @@ class GaitPriorConfig:
     profile its feet_clearance asks for, from `allow_contact_steps` on (growing
     over `ramp_steps`). With point feet, balance on two legs needs steps, and
     PPO at CPU scale never finds them (README "What was tried"); with this prior
-    the policy starts out stepping in place and learns where to put the feet.
+    the policy starts out stepping in place and has only to learn where to put
+    the feet (at CPU scale it did not: same README section).
     Part of the controller, so evaluation keeps it: a run trained with it is
     evaluated with it. The joint offsets are per robot (the preset sets them):
     for the Cyberdog 2 standing on its rear legs, thigh -0.45 and calf +0.8 rad

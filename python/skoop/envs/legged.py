@@ -188,6 +188,10 @@ class LeggedTask:
         self.rear_ids = np.array([r.legs.index(leg) for leg in self.rear_legs], dtype=np.int64)
         self.front_ids = np.array([r.legs.index(leg) for leg in self.front_legs], dtype=np.int64)
         self.leg_of_joint = np.repeat(np.arange(len(r.legs)), len(r.joint_kinds))
+        # the gait prior's joints: each rear leg's thigh and calf, in rear_legs order
+        first = [r.legs.index(leg) * len(r.joint_kinds) for leg in self.rear_legs]
+        self.rear_thigh_joints = np.array([f + r.joint_kinds.index("thigh") for f in first], dtype=np.int64)
+        self.rear_calf_joints = np.array([f + r.joint_kinds.index("calf") for f in first], dtype=np.int64)
         self.contact_names = list(r.contact_bodies)
         self.contact_slices = [self.sim.sensor_slice(f"contact_{b}") for b in self.contact_names]
         self.foot_slices = {
@@ -444,7 +448,10 @@ class LeggedTask:
         for j in range(c.decimation):
             back = np.clip(-np.floor((j - lag) / c.decimation).astype(int), 0, 2)
             seq[:, j] = np.take_along_axis(history, back[None], axis=0)[0]
-        return self.default_q + r.action_scale * seq + self.gait_prior()[:, None, :]
+        targets = self.default_q + r.action_scale * seq
+        if self.cfg.gait_prior.on:
+            targets += self.gait_prior()[:, None, :]
+        return targets
 
     def rear_swing_profile(self) -> np.ndarray:
         """(N, rear legs) how far each rear foot should be lifted now, in [0, 1]:
@@ -460,11 +467,8 @@ class LeggedTask:
             return offsets
         ramp = np.clip((self.episode_step - self.cfg.allow_contact_steps) / g.ramp_steps, 0.0, 1.0)
         lift = self.rear_swing_profile() * ramp[:, None]
-        kinds = self.robot.joint_kinds
-        for i, leg in enumerate(self.rear_legs):
-            first = self.robot.legs.index(leg) * len(kinds)
-            offsets[:, first + kinds.index("thigh")] = g.thigh * lift[:, i]
-            offsets[:, first + kinds.index("calf")] = g.calf * lift[:, i]
+        offsets[:, self.rear_thigh_joints] = g.thigh * lift
+        offsets[:, self.rear_calf_joints] = g.calf * lift
         return offsets
 
     def _compute_rewards(self) -> np.ndarray:

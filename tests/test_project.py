@@ -22,15 +22,19 @@ def test_readme_gives_the_two_commands():
 
 
 def test_ci_runs_the_readme_commands_in_a_venv_of_its_own():
-    """Both README lines, verbatim, after CI has made and activated a fresh
-    virtual environment (a package only the machine's interpreter has must
-    not make CI green)."""
+    """Both README lines after CI has made and activated a fresh virtual
+    environment (a package only the machine's interpreter has must not make CI
+    green): the test line verbatim, the first line verbatim or in a short form
+    that only adds `--iterations N` to its main job."""
     install_and_run, run_tests = readme_commands()[:2]
     ci = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
-    assert run_tests in ci and install_and_run in ci
+    assert run_tests in ci
+    short = re.compile(re.escape(install_and_run) + r"( --iterations [1-9][0-9]*)?")
+    first = next((i for i, line in enumerate(ci) if short.fullmatch(line)), None)
+    assert first is not None, f"CI does not run the README's first line ({install_and_run!r})"
     made = next(i for i, line in enumerate(ci) if re.match(r"python3? -m venv ", line))
     activated = next(i for i, line in enumerate(ci) if re.match(r"(\.|source) \S*bin/activate", line))
-    assert made < activated < ci.index(install_and_run) < ci.index(run_tests)
+    assert made < activated < first < ci.index(run_tests)
     assert "pip check" in ci
 
 

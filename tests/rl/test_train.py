@@ -438,12 +438,16 @@ def test_exported_onnx_matches_the_torch_policy(algo, tmp_path):
 def test_a_short_skoop_run_learns(tmp_path):
     """skoop on stand-dance at the CPU default (64 envs), fixed seed: the mean
     episode return of the last iterations is well above that of the first ones.
-    Measured 2026-12-15 (iterations 5-10 -> last 5 of 40): seed 1 0.017 -> 0.057;
-    seeds 0, 2, 3: 0.016 -> 0.035, 0.014 -> 0.039, 0.017 -> 0.112."""
+    The penalties' curriculum is held at its start, so that the return measures
+    what was learned: a step of it lowers the return (seed 3 with it: 0.074 ->
+    0.065, its scale stepped from 0.1 to 0.3 at the end). Measured 2026-12-21,
+    held (iterations 5-10 -> last 5 of 40): seed 1 0.071 -> 0.177; seeds 0, 2, 3:
+    0.069 -> 0.122, 0.070 -> 0.214, 0.074 -> 0.193."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     cfg = default_config("stand-dance", "skoop")
     cfg.seed, cfg.iterations, cfg.run_dir = 1, 40, str(tmp_path)
+    cfg.env.reward_curriculum.threshold = 1e9  # never reached: the penalty scale stays at its start
     assert train(cfg) == 0
     events = EventAccumulator(str(next(tmp_path.glob("events*"))))
     events.Reload()

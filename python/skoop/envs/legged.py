@@ -189,9 +189,8 @@ class LeggedTask:
         self.front_ids = np.array([r.legs.index(leg) for leg in self.front_legs], dtype=np.int64)
         self.leg_of_joint = np.repeat(np.arange(len(r.legs)), len(r.joint_kinds))
         # the gait prior's joints: each rear leg's thigh and calf, in rear_legs order
-        first = [r.legs.index(leg) * len(r.joint_kinds) for leg in self.rear_legs]
-        self.rear_thigh_joints = np.array([f + r.joint_kinds.index("thigh") for f in first], dtype=np.int64)
-        self.rear_calf_joints = np.array([f + r.joint_kinds.index("calf") for f in first], dtype=np.int64)
+        self.rear_thigh_joints = np.array([r.joint_names.index(f"{leg}_thigh") for leg in self.rear_legs])
+        self.rear_calf_joints = np.array([r.joint_names.index(f"{leg}_calf") for leg in self.rear_legs])
         self.contact_names = list(r.contact_bodies)
         self.contact_slices = [self.sim.sensor_slice(f"contact_{b}") for b in self.contact_names]
         self.foot_slices = {

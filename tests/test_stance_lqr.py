@@ -4,17 +4,13 @@ depends on how much effort it may spend, thousands of times the policy's own,
 and not under PPO-sized action noise (README "What was tried")."""
 
 import re
-import subprocess
-import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "scripts" / "stance-lqr"
-RUN = ROOT / "results" / "cpu" / "runs" / "stand-dance" / "ppo" / "seed0"
+from tests.processes import SHIPPED_PPO_RUN as RUN
+from tests.processes import run_script
 
 
 def stance_lqr(*args):
-    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True, timeout=300)
+    return run_script("stance-lqr", *args)
 
 
 def test_holding_the_stance_takes_a_high_fixed_gain_and_little_noise():

@@ -2,17 +2,13 @@
 fast tipping mode that the actuators barely reach (README "What was tried")."""
 
 import re
-import subprocess
-import sys
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "scripts" / "stance-modes"
-RUN = ROOT / "results" / "cpu" / "runs" / "stand-dance" / "ppo" / "seed0"
+from tests.processes import SHIPPED_PPO_RUN as RUN
+from tests.processes import run_script
 
 
 def stance_modes(*args):
-    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True, timeout=300)
+    return run_script("stance-modes", *args)
 
 
 def test_the_standing_robot_tips_about_its_lateral_axis_out_of_the_actuators_reach():

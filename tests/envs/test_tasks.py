@@ -87,15 +87,27 @@ def test_overrides_reach_the_physics():
     assert np.all(task.model.dof_armature[6:] == 0.002)
 
 
+def test_an_env_model_carries_that_envs_physics():
+    task = make_task("stand-dance", small("stand-dance"))
+    for env in (0, 3):
+        model = task.sim.env_model(env)
+        for field in ("geom_friction", "geom_solref", "body_mass", "dof_damping", "actuator_gainprm"):
+            assert np.array_equal(getattr(model, field), task.sim.expand(field)[env]), field
+    assert not np.array_equal(task.sim.env_model(0).geom_friction, task.sim.env_model(3).geom_friction)
+    assert not np.array_equal(task.model.geom_friction, task.sim.env_model(0).geom_friction)  # a copy, drawn values
+    with pytest.raises(IndexError, match="outside the batch of 8"):
+        task.sim.env_model(8)
+
+
 def test_the_drawn_restitution_reaches_the_contacts():
     """MuJoCo mixes the two geoms' solref in a contact: the damping ratio that
     models the drawn restitution must be the contact's, not half of it."""
     import mujoco
 
     task = make_task("stand-dance", small("stand-dance"))
-    model, data = task.model, mujoco.MjData(task.model)
     for env in (0, 5):
-        model.geom_solref[:] = task.sim.expand("geom_solref")[env]
+        model = task.sim.env_model(env)
+        data = mujoco.MjData(model)
         data.qpos[:] = task.sim.qpos[env]
         mujoco.mj_forward(model, data)
         e = task.physical.restitution[env]

@@ -9,6 +9,8 @@ qpos and qvel are current.
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import numpy as np
 
@@ -25,6 +27,7 @@ class BatchedSim:
         self.model = model
         self.num_envs = num_envs
         self.batch = _batch.Batch(model, num_envs, nthread)
+        self._expanded: set[str] = set()  # the fields given per-env values
         # bind outputs before the first call: a field bound later reads 0 until the next call
         self.qpos, self.qvel, self.ctrl = (self.batch.bind(f) for f in ("qpos", "qvel", "ctrl"))
         self.sensordata = self.batch.bind("sensordata")
@@ -42,7 +45,18 @@ class BatchedSim:
 
     def expand(self, field: str) -> np.ndarray:
         """A live (num_envs, ...) view of a model field with per-env values."""
+        self._expanded.add(field)
         return self.batch.expand(field)
+
+    def env_model(self, env: int) -> mujoco.MjModel:
+        """A copy of the model with env `env`'s per-env values: its physics, for
+        analysis outside the batch (linearisation, inverse dynamics)."""
+        if not 0 <= env < self.num_envs:
+            raise IndexError(f"env {env} is outside the batch of {self.num_envs}")
+        model = copy.deepcopy(self.model)
+        for field in self._expanded:
+            getattr(model, field)[:] = self.batch.expand(field)[env]
+        return model
 
     def set_const(self) -> None:
         """Recompute derived constants after editing masses or inertias."""

@@ -18,9 +18,11 @@ def test_the_standing_robot_tips_about_its_lateral_axis_out_of_the_actuators_rea
     reach = [max(map(float, re.findall(r" (\d\.\d+)", line))) for line in out.stdout.splitlines() if "|u^T B|" in line]
     assert len(modes) == 2 and len(reach) == 2, out.stdout
     (fast_rate, fast_dof), (next_rate, _) = [(float(r), d) for r, d in modes]
-    assert fast_rate > 5.0 and fast_dof == "w_y", out.stdout  # tipping forward or back, doubling in < 0.14 s
-    assert next_rate > 0.0
-    assert reach[0] < reach[1] / 5, out.stdout  # the tipping mode: far less reachable than the next one
+    # tipping forward or back, doubling in < 0.23 s: 4.4/s measured, as the open loop of scripts/stance-lqr
+    # (4.45/s) on the env's physics; the compiled model's (ground friction 1, not 2) gave 8.1/s
+    assert 3.0 < fast_rate < 6.0 and fast_dof == "w_y", out.stdout
+    assert 0.0 < next_rate < fast_rate / 2, out.stdout
+    assert reach[0] < reach[1] / 3, out.stdout  # the tipping mode: far less reachable than the next one (4x)
 
 
 def test_bad_arguments_are_refused_by_name():

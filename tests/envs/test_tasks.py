@@ -99,6 +99,29 @@ def test_an_env_model_carries_that_envs_physics():
         task.sim.env_model(8)
 
 
+def test_an_env_model_steps_as_that_env_does():
+    """The copy's derived constants (subtree masses, the constraints' inverse
+    weights) follow its drawn masses and inertias, as the batch's do."""
+    import mujoco
+
+    task = make_task("stand-dance", small("stand-dance"))
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        task.step(rng.uniform(-1, 1, (task.num_envs, task.nj)))
+    sim, ctrl = task.sim, task.sim.ctrl.copy()
+    data = []
+    for env in (0, 3):
+        model = sim.env_model(env)
+        d = mujoco.MjData(model)
+        d.qpos[:], d.qvel[:], d.ctrl[:] = sim.qpos[env], sim.qvel[env], ctrl[env]
+        data.append((env, model, d))
+    sim.step(np.repeat(ctrl[:, None, :], 4, axis=1))
+    for env, model, d in data:
+        for _ in range(4):
+            mujoco.mj_step(model, d)
+        assert np.allclose(d.qpos, sim.qpos[env], atol=1e-9) and np.allclose(d.qvel, sim.qvel[env], atol=1e-7), env
+
+
 def test_the_drawn_restitution_reaches_the_contacts():
     """MuJoCo mixes the two geoms' solref in a contact: the damping ratio that
     models the drawn restitution must be the contact's, not half of it."""

@@ -28,6 +28,7 @@ class BatchedSim:
         self.num_envs = num_envs
         self.batch = _batch.Batch(model, num_envs, nthread)
         self._expanded: set[str] = set()  # the fields given per-env values
+        self._derived_per_env = False  # set_const has derived constants from them
         # bind outputs before the first call: a field bound later reads 0 until the next call
         self.qpos, self.qvel, self.ctrl = (self.batch.bind(f) for f in ("qpos", "qvel", "ctrl"))
         self.sensordata = self.batch.bind("sensordata")
@@ -56,11 +57,16 @@ class BatchedSim:
         model = copy.deepcopy(self.model)
         for field in self._expanded:
             getattr(model, field)[:] = self.batch.expand(field)[env]
+        if self._derived_per_env:
+            # the batch derived its constants (subtree masses, the constraints'
+            # inverse weights, ...) from env's values: so must the copy
+            mujoco.mj_setConst(model, mujoco.MjData(model))
         return model
 
     def set_const(self) -> None:
         """Recompute derived constants after editing masses or inertias."""
         self.batch.set_const()
+        self._derived_per_env = True
 
     def set_state(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Reset envs `ids` (sorted) to the given state (mocap poses kept), clearing their warm start."""

@@ -115,9 +115,10 @@ def test_an_env_model_steps_as_that_env_does():
         d = mujoco.MjData(model)
         d.qpos[:], d.qvel[:], d.ctrl[:] = sim.qpos[env], sim.qvel[env], ctrl[env]
         data.append((env, model, d))
-    sim.step(np.repeat(ctrl[:, None, :], 4, axis=1))
+    substeps = task.cfg.control.decimation  # one policy step
+    sim.step(np.repeat(ctrl[:, None, :], substeps, axis=1))
     for env, model, d in data:
-        for _ in range(4):
+        for _ in range(substeps):
             mujoco.mj_step(model, d)
         assert np.allclose(d.qpos, sim.qpos[env], atol=1e-9) and np.allclose(d.qvel, sim.qvel[env], atol=1e-7), env
 

@@ -1,5 +1,5 @@
-"""The CPU training aids (LeggedConfig.restart_from_standing and .assist):
-what they do, and that evaluation never gets them."""
+"""The CPU training aids (LeggedConfig.restart_from_standing, .assist and
+.gravity_relief): what they do, and that evaluation never gets them."""
 
 import math
 
@@ -234,3 +234,62 @@ def test_the_door_lifts_its_rear_feet_on_its_own_profile():
 def test_a_gait_prior_without_a_ramp_is_refused():
     with pytest.raises(ValueError, match="gait_prior.ramp_steps"):
         with_gait_prior(ramp_steps=0)
+
+
+def relieved(n=4, share=0.6, **relief):
+    cfg = task_config("stand-dance")
+    cfg.num_envs, cfg.gravity_relief.share = n, share
+    for key, value in relief.items():
+        setattr(cfg.gravity_relief, key, value)
+    return make_task("stand-dance", cfg)
+
+
+def test_relieved_gravity_reaches_the_physics_and_follows_the_scale():
+    """Free fall from rest for one control step: gravity is uniform, so the
+    motion differs from full gravity's only by (1 - factor) g t in every
+    body's vertical velocity."""
+    qvel = {}
+    for scale in (0.0, 0.5, 1.0):
+        task = relieved(n=2)  # the same seed: the same draws
+        task.gravity_relief.scale = scale
+        q = task.sim.qpos.copy()
+        q[:, 2] = 2.0  # far above the ground
+        task.sim.set_state(np.arange(2), q, 0.0 * task.sim.qvel)
+        task.step(np.zeros((2, 12)))
+        qvel[scale] = task.sim.qvel.copy()
+        # the analysis copy of an env has its gravity too
+        factor = 1.0 - 0.6 * scale
+        np.testing.assert_allclose(task.sim.env_model(1).opt.gravity, factor * task.model.opt.gravity)
+    g, t = task.model.opt.gravity[2], task.dt
+    for scale in (0.5, 1.0):
+        difference = qvel[scale] - qvel[0.0]
+        np.testing.assert_allclose(difference[:, 2], -0.6 * scale * g * t, rtol=1e-6)
+        np.testing.assert_allclose(np.delete(difference, 2, axis=1), 0.0, atol=1e-9)
+
+
+def test_the_gravity_relief_scale_follows_the_episode_lengths_and_is_checkpointed():
+    task = relieved(step=0.1, every_steps=2)
+    ends = np.array([0, 1])
+    task.episode_step[ends] = [700, 500]
+    task.common_step = 2
+    task.gravity_relief.adapt(task, ends)  # 60 % of the episode: less relief
+    assert task.gravity_relief.scale == pytest.approx(0.9)
+    assert task.gravity_relief.factor == pytest.approx(1.0 - 0.6 * 0.9)
+    fresh = relieved(step=0.1, every_steps=2)
+    fresh.load_training_state(task.training_state())
+    assert fresh.gravity_relief.scale == pytest.approx(0.9)
+
+
+def test_evaluation_has_full_gravity():
+    cfg = task_config("stand-dance")
+    cfg.num_envs, cfg.eval_mode, cfg.gravity_relief.share = 2, True, 0.6
+    task = make_task("stand-dance", cfg)
+    task.step(np.zeros((2, 12)))
+    assert not task.gravity_relief.on and task.gravity_relief.factor == 1.0
+    np.testing.assert_array_equal(task.sim.env_model(0).opt.gravity, task.model.opt.gravity)
+
+
+@pytest.mark.parametrize("share", [-0.1, 1.0])
+def test_a_relief_outside_its_range_is_refused(share):
+    with pytest.raises(ValueError, match="gravity_relief.share"):
+        relieved(share=share)

@@ -93,6 +93,26 @@ class AssistConfig:
 
 
 @dataclass
+class GravityReliefConfig:
+    """A CPU training aid, off in the paper's presets (it changes the dynamics,
+    so it is a task change): the envs' gravity is lowered by `share` x g at
+    scale 1, so the standing robot tips more slowly (an inverted pendulum's
+    rate grows as sqrt(g)) and the feedback that balances it needs smaller
+    gains. Unlike the assist, nothing does the balancing for the policy: it
+    only has more time. The scale starts at 1 and adapts by the assist's
+    rule: every `every_steps` env steps it falls by `step` while the episodes
+    that ended lasted more than `lower_above` x the episode length on
+    average, and rises by `step` while they lasted less than `raise_below` x.
+    Evaluation always has full gravity."""
+
+    share: float = 0.0  # of g removed at scale 1, in [0, 1); 0: off
+    every_steps: int = 24  # one PPO iteration of the recipe
+    step: float = 0.02
+    lower_above: float = 0.5
+    raise_below: float = 0.25
+
+
+@dataclass
 class GaitPriorConfig:
     """A CPU training aid, off in the paper's presets (it changes what an action
     means, so it is a task change): the rear thighs' and calves' position
@@ -189,6 +209,7 @@ class LeggedConfig:
     # only after every episode has learnt to rise. Evaluation never restarts.
     restart_from_standing: float = 0.0
     assist: AssistConfig = field(default_factory=AssistConfig)
+    gravity_relief: GravityReliefConfig = field(default_factory=GravityReliefConfig)
     gait_prior: GaitPriorConfig = field(default_factory=GaitPriorConfig)
     eval_mode: bool = False  # no pushes, no observation noise, no curricula, no CoM offset
     ood_orientation_deg: float = 0.0  # initial roll, pitch, yaw each + U(+-this) (paper: 15)

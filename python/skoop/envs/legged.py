@@ -26,7 +26,7 @@ from skoop.envs import rotations as rot
 from skoop.envs.config import LeggedConfig
 from skoop.envs.randomization import PhysicalParameters, uniform_or_midpoint
 from skoop.envs.sim import BatchedSim
-from skoop.envs.training_aids import Assist, restart_from_standing
+from skoop.envs.training_aids import Assist, GravityRelief, restart_from_standing
 from skoop.robots import RobotSpec
 from skoop.symmetry import C2, Axial, Field, Invariant, Joints, Named, ObservationLayout, Polar, Rep
 
@@ -57,18 +57,7 @@ class LeggedTask:
             raise ValueError(f"restart_from_standing is a share of resets in [0, 1], got {cfg.restart_from_standing}")
         if cfg.restart_from_standing > 0 and not self.restarts_supported:
             raise ValueError(f"{type(self).__name__} has per-env objects or terrain: restart_from_standing must be 0")
-        a = cfg.assist
-        if (
-            min(a.kp, a.kd) < 0
-            or a.every_steps < 1
-            or not 0 <= a.step <= 1
-            or not 0 <= a.raise_below <= a.lower_above <= 1
-        ):
-            raise ValueError(
-                "assist needs kp, kd >= 0, every_steps >= 1, step in [0, 1] and 0 <= raise_below <= lower_above <= 1, "
-                f"got {a}"
-            )
-        if (a.kp or a.kd) and type(self).upright_direction is LeggedTask.upright_direction:
+        if (cfg.assist.kp or cfg.assist.kd) and type(self).upright_direction is LeggedTask.upright_direction:
             raise ValueError(f"{type(self).__name__} declares no upright direction: assist.kp and assist.kd must be 0")
         if cfg.gait_prior.ramp_steps < 1:
             raise ValueError(f"gait_prior.ramp_steps must be at least 1, got {cfg.gait_prior.ramp_steps}")
@@ -257,6 +246,7 @@ class LeggedTask:
         self.episode_step = np.zeros(n, dtype=np.int64)
         self.restarted = np.zeros(n, dtype=bool)  # the episode continues a copied state
         self.assist = Assist(self.cfg.assist, self.cfg.eval_mode)
+        self.gravity_relief = GravityRelief(self.cfg.gravity_relief, self.cfg.eval_mode)
         self.gait_index = np.zeros(n)
         self.first_foot_pos = np.zeros((n, len(self.feet), 3))
         self.history = np.zeros((n, self.cfg.history, self.frame_layout.dim))
@@ -404,6 +394,7 @@ class LeggedTask:
         self.last_joint_vel[:] = self.joint_vel
         self.prev_joint_pos[:] = self.joint_pos
         self.assist.apply(self)
+        self.gravity_relief.apply(self)
         self.sim.step(self._control_sequence())
         self.episode_step += 1
         self.common_step += 1
@@ -534,8 +525,11 @@ class LeggedTask:
             log["curriculum/negative_reward_scale"] = self.curriculum_scale
             if self.assist.on:
                 log["curriculum/assist_scale"] = self.assist.scale
-        if self.assist.on:
-            self.assist.adapt(self, ids)
+            if self.gravity_relief.on:
+                log["curriculum/gravity_factor"] = self.gravity_relief.factor
+        for aid in (self.assist, self.gravity_relief):
+            if aid.on:
+                aid.adapt(self, ids)
         self.reset(ids)
         restart_from_standing(self, ids)
         return log
@@ -616,12 +610,15 @@ class LeggedTask:
             "common_step": self.common_step,
             "curriculum_scale": self.curriculum_scale,
             "assist_scale": self.assist.scale,
+            "gravity_relief_scale": self.gravity_relief.scale,
         }
 
     def load_training_state(self, state: dict) -> None:
         self.common_step = int(state["common_step"])
         self.curriculum_scale = float(state["curriculum_scale"])
-        self.assist.scale = float(state.get("assist_scale", self.assist.scale))  # absent before the assist existed
+        # absent from checkpoints written before these aids existed
+        self.assist.scale = float(state.get("assist_scale", self.assist.scale))
+        self.gravity_relief.scale = float(state.get("gravity_relief_scale", self.gravity_relief.scale))
 
 
 def make_sim(cfg: LeggedConfig, model: mujoco.MjModel) -> BatchedSim:

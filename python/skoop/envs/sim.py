@@ -56,7 +56,8 @@ class BatchedSim:
             raise IndexError(f"env {env} is outside the batch of {self.num_envs}")
         model = copy.deepcopy(self.model)
         for field in self._expanded:
-            getattr(model, field)[:] = self.batch.expand(field)[env]
+            owner, _, name = field.rpartition(".")  # "opt.gravity": an MjOption field
+            getattr(model.opt if owner == "opt" else model, name)[:] = self.batch.expand(field)[env]
         if self._derived_per_env:
             # the batch derived its constants (subtree masses, the constraints'
             # inverse weights, ...) from env's values: so must the copy

@@ -1,9 +1,11 @@
-"""Two CPU training aids, off in the paper's presets and never on in
+"""Three CPU training aids, off in the paper's presets and never on in
 evaluation, because they change the task (README "What was tried"):
 
 - `Assist` (LeggedConfig.assist, AssistConfig): a PD torque on the trunk
   toward the task's upright direction near upright, with a scale that adapts
   to the episode lengths;
+- `GravityRelief` (LeggedConfig.gravity_relief, GravityReliefConfig): lower
+  gravity, with a scale that adapts the same way;
 - `restart_from_standing` (LeggedConfig.restart_from_standing): a share of
   the resets continue from a copy of a random env standing on its rear legs.
 """
@@ -15,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from skoop.envs import rotations as rot
-from skoop.envs.config import AssistConfig
+from skoop.envs.config import AssistConfig, GravityReliefConfig
 
 if TYPE_CHECKING:
     from skoop.envs.legged import LeggedTask
@@ -24,29 +26,24 @@ if TYPE_CHECKING:
 STANDING_BODY_X_Z = 0.9
 
 
-class Assist:
-    """The trunk torque and its adaptive scale (kept in checkpoints as the task's assist_scale)."""
+class AdaptiveScale:
+    """An aid's strength in [0, 1], 1 at the start, adapted to the episode
+    lengths by its config's rule (every_steps, step, lower_above, raise_below);
+    kept in checkpoints by the task."""
 
-    def __init__(self, cfg: AssistConfig, eval_mode: bool):
+    def __init__(self, cfg: AssistConfig | GravityReliefConfig, on: bool):
+        if cfg.every_steps < 1 or not 0 <= cfg.step <= 1 or not 0 <= cfg.raise_below <= cfg.lower_above <= 1:
+            raise ValueError(
+                f"{type(cfg).__name__} needs every_steps >= 1, step in [0, 1] and "
+                f"0 <= raise_below <= lower_above <= 1, got {cfg}"
+            )
         self.cfg = cfg
-        self.on = bool(cfg.kp or cfg.kd) and not eval_mode
-        self.scale = 1.0 if self.on else 0.0
+        self.on = on
+        self.scale = 1.0 if on else 0.0
         self._ended = np.zeros(2)  # episodes ended and their steps since the last check
 
-    def apply(self, task: LeggedTask) -> None:
-        """Set the trunk torque for the coming control step (world frame)."""
-        if not self.on:
-            return
-        a = self.cfg
-        u = task.upright_direction()
-        tilt = np.cross(task.body_x, u)  # about the axis that turns x toward u; |.| = sin(angle)
-        w = rot.rotate(task.base_quat, task.base_ang_vel)
-        w_tilt = w - np.sum(w * u, axis=1, keepdims=True) * u
-        near = np.sum(task.body_x * u, axis=1, keepdims=True) > a.gate_cos
-        task.sim.xfrc_applied[:, task.base_id, 3:6] = near * self.scale * (a.kp * tilt - a.kd * w_tilt)
-
     def adapt(self, task: LeggedTask, ids: np.ndarray) -> None:
-        """AssistConfig's rule, given the envs whose episodes end now."""
+        """The rule, given the envs whose episodes end now."""
         a = self.cfg
         self._ended += [len(ids), float(np.sum(task.episode_step[ids]))]
         if task.common_step % a.every_steps:
@@ -60,6 +57,53 @@ class Assist:
         elif share < a.raise_below:
             self.scale = min(1.0, self.scale + a.step)
         self._ended[:] = 0.0
+
+
+class Assist(AdaptiveScale):
+    """The trunk torque, scaled."""
+
+    cfg: AssistConfig
+
+    def __init__(self, cfg: AssistConfig, eval_mode: bool):
+        if min(cfg.kp, cfg.kd) < 0:
+            raise ValueError(f"assist needs kp, kd >= 0, got {cfg}")
+        super().__init__(cfg, bool(cfg.kp or cfg.kd) and not eval_mode)
+
+    def apply(self, task: LeggedTask) -> None:
+        """Set the trunk torque for the coming control step (world frame)."""
+        if not self.on:
+            return
+        a = self.cfg
+        u = task.upright_direction()
+        tilt = np.cross(task.body_x, u)  # about the axis that turns x toward u; |.| = sin(angle)
+        w = rot.rotate(task.base_quat, task.base_ang_vel)
+        w_tilt = w - np.sum(w * u, axis=1, keepdims=True) * u
+        near = np.sum(task.body_x * u, axis=1, keepdims=True) > a.gate_cos
+        task.sim.xfrc_applied[:, task.base_id, 3:6] = near * self.scale * (a.kp * tilt - a.kd * w_tilt)
+
+
+class GravityRelief(AdaptiveScale):
+    """Every env's gravity, (1 - share x scale) x the model's."""
+
+    cfg: GravityReliefConfig
+
+    def __init__(self, cfg: GravityReliefConfig, eval_mode: bool):
+        if not 0 <= cfg.share < 1:
+            raise ValueError(f"gravity_relief.share is the part of gravity removed, in [0, 1), got {cfg.share}")
+        super().__init__(cfg, cfg.share > 0 and not eval_mode)
+        self._applied: float | None = None  # the factor the sim has
+
+    @property
+    def factor(self) -> float:
+        """The part of the model's gravity the envs feel now."""
+        return 1.0 - self.cfg.share * self.scale
+
+    def apply(self, task: LeggedTask) -> None:
+        """Give the sim the current gravity (written only when it changes)."""
+        if not self.on or self._applied == self.factor:
+            return
+        task.sim.expand("opt.gravity")[:] = self.factor * task.model.opt.gravity
+        self._applied = self.factor
 
 
 def restart_from_standing(task: LeggedTask, ids: np.ndarray) -> None:

@@ -105,3 +105,11 @@ def test_physics_overrides():
         make_task("stand-dance", small("stand-dance", physics=PhysicsConfig(integrator="Verlet")))
     with pytest.raises(ValueError, match="physics.timestep must be positive"):
         make_task("stand-dance", small("stand-dance", physics=PhysicsConfig(timestep=0.0)))
+
+
+def test_a_physics_solimp_reaches_every_geom_and_a_bad_one_is_refused():
+    task = make_task("stand-dance", small("stand-dance", physics=PhysicsConfig(solimp=(0.95, 0.99, 0.001))))
+    np.testing.assert_array_equal(task.model.geom_solimp[:, :3], np.tile([0.95, 0.99, 0.001], (task.model.ngeom, 1)))
+    for bad in ((0.95, 0.99), (0.99, 0.95, 0.001), (0.9, 1.0, 0.001), (0.9, 0.95, 0.0)):
+        with pytest.raises(ValueError, match="physics.solimp"):
+            make_task("stand-dance", small("stand-dance", physics=PhysicsConfig(solimp=bad)))

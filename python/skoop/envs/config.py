@@ -168,6 +168,9 @@ class PhysicsConfig:
     ls_iterations: int | None = None
     impratio: float | None = None
     noslip_iterations: int | None = None
+    # the contacts' impedance on every geom (MuJoCo solimp: dmin, dmax, width in
+    # m); the closer dmax is to 1, the less a pressed foot sinks into the ground
+    solimp: tuple[float, ...] | None = None
 
     def apply(self, model: mujoco.MjModel) -> None:
         enums = {
@@ -177,6 +180,13 @@ class PhysicsConfig:
         }
         for name, value in vars(self).items():
             if value is None:
+                continue
+            if name == "solimp":
+                if len(value) != 3 or not 0 < value[0] <= value[1] < 1 or value[2] <= 0:
+                    raise ValueError(
+                        f"physics.solimp is (dmin, dmax, width) with 0 < dmin <= dmax < 1 and width > 0, got {value}"
+                    )
+                model.geom_solimp[:, :3] = value
                 continue
             if name in enums:
                 enum, prefix = enums[name]

@@ -113,3 +113,22 @@ def test_a_physics_solimp_reaches_every_geom_and_a_bad_one_is_refused():
     for bad in ((0.95, 0.99), (0.99, 0.95, 0.001), (0.9, 1.0, 0.001), (0.9, 0.95, 0.0)):
         with pytest.raises(ValueError, match="physics.solimp"):
             make_task("stand-dance", small("stand-dance", physics=PhysicsConfig(solimp=bad)))
+
+
+def test_a_stiffer_solimp_keeps_the_feet_of_a_standing_robot_out_of_the_ground():
+    """On four legs in the default pose, held by its PD for half a second: with
+    MuJoCo's default impedance (dmax 0.95) the light, pressed feet sink over a
+    centimetre into the plane; dmax 0.99 leaves them within 5 mm."""
+    sunk = {}
+    for solimp in (None, (0.95, 0.99, 0.001)):
+        cfg = small("stand-dance", physics=PhysicsConfig(solimp=solimp))
+        cfg.eval_mode, cfg.randomization.enabled = True, False
+        task = make_task("stand-dance", cfg)
+        q = task.sim.qpos.copy()
+        q[:, 2], q[:, 3:7], q[:, 7:] = 0.32, [1.0, 0.0, 0.0, 0.0], task.default_q
+        task.sim.set_state(np.arange(task.num_envs), q, 0.0 * task.sim.qvel)
+        for _ in range(25):
+            task.step(np.zeros((task.num_envs, task.nj)))
+        sunk[solimp] = task.robot.foot_radius - task.foot_height  # how far each foot's sphere is in the ground
+    assert np.all(sunk[None] > 0.01), sunk[None]
+    assert np.all(np.abs(sunk[(0.95, 0.99, 0.001)]) < 0.005), sunk

@@ -69,6 +69,8 @@ def test_state_and_sensors_read_back_in_mujocos_conventions(task):
     # foot sites: world position, linear and angular velocity (after the contact sensors)
     frames = slice(task.sim.sensor_slice("FL_foot_pos").start, None)
     np.testing.assert_allclose(bt.sensordata[:, frames], mj.sensordata[:, frames], atol=1e-6)
+    # the robot's bodies' centres of mass (the world body's is not the robot's)
+    np.testing.assert_allclose(bt.xipos[:, 1:], mj.xipos[:, 1:], atol=1e-6)
 
 
 def test_free_flight_follows_mujocos_continuous_time_dynamics(task):

@@ -63,3 +63,22 @@ def test_tilt_rate_counts_tilting_near_upright_and_not_turning():
     assert rewards.tilt_rate(task(up, [0, 0, 1], [0.0, 3.0, 0.0]), 0.0, 0.7) == pytest.approx([9.0])
     lying = [1.0, 0.0, 0.0, 0.0]  # body x horizontal: cos 0 with [0, 0, 1], outside the gate
     assert rewards.tilt_rate(task(lying, [1, 0, 0], [0.0, 3.0, 0.0]), 0.0, 0.7) == pytest.approx([0.0])
+
+
+def test_com_over_feet_pays_for_the_centre_of_mass_above_the_rear_feet_near_upright():
+    def task(com, body_x):
+        return SimpleNamespace(
+            robot_com=lambda: np.array([com], dtype=float),
+            foot_pos=np.array([[[0.3, 0.1, 0.0], [0.3, -0.1, 0.0], [0.0, 0.1, 0.02], [0.0, -0.1, 0.0]]]),
+            rear_ids=np.array([2, 3]),
+            body_x=np.array([body_x], dtype=float),
+            heading=np.zeros(1),
+        )
+
+    up = [0, 0, 1]
+    # above the rear feet's midpoint (height does not count), 5 cm off (one width), 10 cm off
+    assert rewards.com_over_feet(task([0.0, 0.0, 0.4], up), 0.0, 0.05, 0.7) == pytest.approx([1.0])
+    assert rewards.com_over_feet(task([0.03, 0.04, 0.4], up), 0.0, 0.05, 0.7) == pytest.approx([math.exp(-1)])
+    assert rewards.com_over_feet(task([-0.1, 0.0, 0.4], up), 0.0, 0.05, 0.7) == pytest.approx([math.exp(-4)])
+    # lying on four legs (body x horizontal) nothing counts
+    assert rewards.com_over_feet(task([0.0, 0.0, 0.1], [1, 0, 0]), 0.0, 0.05, 0.7) == pytest.approx([0.0])

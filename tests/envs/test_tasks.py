@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -314,3 +315,21 @@ def test_a_task_s_reward_terms_and_its_reward_settings_must_match():
         task_with(lambda terms: (*terms, RewardTerm("bonus", 1.0, lambda: np.zeros(8))))
     with pytest.raises(ValueError, match=r"terms \['tracking_lin_vel'\] repeated"):
         task_with(lambda terms: (*terms, terms[0]))
+
+
+@pytest.mark.parametrize("randomised", [False, True])
+def test_the_robot_com_is_mujocos_with_each_envs_masses(randomised):
+    cfg = task_config("stand-dance")
+    cfg.num_envs, cfg.randomization.enabled = 3, randomised
+    task = make_task("stand-dance", cfg)
+    for _ in range(3):
+        task.step(np.zeros((3, task.nj)))
+    ids = np.arange(3)
+    task.sim.set_state(ids, task.sim.qpos.copy(), task.sim.qvel.copy())  # kinematics at this very state
+    for env in ids:
+        model = task.sim.env_model(env)
+        data = mujoco.MjData(model)
+        data.qpos[:] = task.sim.qpos[env]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        np.testing.assert_allclose(task.robot_com()[env], data.subtree_com[task.base_id], atol=1e-12)

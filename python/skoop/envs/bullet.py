@@ -217,6 +217,7 @@ class BulletSim:
         self.sensordata = np.zeros((n, m.nsensordata))
         self.actuator_force = np.zeros((n, m.nu))
         self.xfrc_applied = np.zeros((n, m.nbody, 6))
+        self.xipos = np.zeros((n, m.nbody, 3))  # the robot's bodies' centres of mass (world)
         self.mocap_pos = self.mocap_quat = None
         self._fields = {f: np.repeat(np.array(getattr(m, f))[None], n, axis=0) for f in PER_ENV_FIELDS}
         self._sensors = self._index_sensors()
@@ -368,6 +369,9 @@ class BulletSim:
         q[self.qadr] = [s[0] for s in states]
         v[self.dadr] = [s[1] for s in states]
         self._synced[i] = (q.copy(), v.copy())
+        links = [self.link_of_body[b] for b in self.bodies[1:]]
+        self.xipos[i, self.bodies[0]] = com  # Bullet reports the base's and each link's centre of mass
+        self.xipos[i, self.bodies[1:]] = [s[0] for s in c.getLinkStates(robot, links)]
         frames: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
 
         def frame(body: int):

@@ -378,6 +378,13 @@ class LeggedTask:
     def rear_terrain_height(self) -> np.ndarray:
         return self.terrain_height(self.foot_pos[:, self.rear_ids, :2]).mean(axis=1)
 
+    def robot_com(self) -> np.ndarray:
+        """(N, 3) the robot's centre of mass (world), with each env's masses, at
+        the instant the sensors describe (the feet's positions)."""
+        bodies = np.flatnonzero(self.model.body_rootid == self.base_id)
+        mass = self.sim.expand("body_mass")[:, bodies]
+        return np.einsum("nb,nbk->nk", mass, self.sim.xipos[:, bodies]) / mass.sum(axis=1, keepdims=True)
+
     # ------------------------------------------------------------------ step
 
     def step(self, actions: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, dict]:

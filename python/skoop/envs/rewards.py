@@ -103,6 +103,15 @@ def tilt_rate(t: LeggedTask, lean: float, gate_cos: float) -> np.ndarray:
     return np.sum(w[:, :2] ** 2, axis=1) * (upright_cos(t, lean) > gate_cos)
 
 
+def com_over_feet(t: LeggedTask, lean: float, width: float, gate_cos: float) -> np.ndarray:
+    """exp(-(d / width)^2), d the horizontal distance of the robot's centre of
+    mass from the midpoint of its rear feet: the one place where standing on
+    them is at rest. Counted within acos(gate_cos) of the upright direction
+    only. Not in the paper."""
+    d = t.robot_com()[:, :2] - t.foot_pos[:, t.rear_ids, :2].mean(axis=1)
+    return np.exp(-np.sum(d**2, axis=1) / width**2) * (upright_cos(t, lean) > gate_cos)
+
+
 def lift_up_linear(t: LeggedTask, relative_to_feet: bool = True) -> np.ndarray:
     h = t.base_pos[:, 2] - (t.rear_terrain_height() if relative_to_feet else 0.0)
     lo, hi = t.robot.upright.lift_low, t.robot.upright.lift_target

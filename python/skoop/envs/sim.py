@@ -33,6 +33,7 @@ class BatchedSim:
         self.qpos, self.qvel, self.ctrl = (self.batch.bind(f) for f in ("qpos", "qvel", "ctrl"))
         self.sensordata = self.batch.bind("sensordata")
         self.actuator_force = self.batch.bind("actuator_force")
+        self.xipos = self.batch.bind("xipos")  # bodies' centres of mass, as the sensors' instant
         # an input, held over the sub-steps of a call (training aids push the trunk with it)
         self.xfrc_applied = self.batch.bind("xfrc_applied")
         # mocap poses are task state (e.g. per-env terrain), kept across resets

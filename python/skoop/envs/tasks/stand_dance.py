@@ -28,6 +28,9 @@ class StandDanceRewards(PenaltyWeights):
     # not in the paper (a named task change, off in its presets): a penalty on
     # tilting near upright, for learning balance at CPU scale (README "What was tried")
     tilt_rate: float = 0.0
+    # not in the paper either (a named task change, off in its presets): pay for
+    # the centre of mass over the rear feet near upright (README "What was tried")
+    com_over_feet: float = 0.0
 
 
 @dataclass
@@ -36,6 +39,8 @@ class StandDanceConfig(LeggedConfig):
     commands: CommandConfig = field(default_factory=CommandConfig)
     upright_lean: float = 0.2  # the body x axis should point along [0.2, 0, 1]
     tilt_rate_gate_cos: float = 0.7  # tilt_rate counts within ~45 deg of upright
+    com_over_feet_width: float = 0.05  # m: com_over_feet pays exp(-(d / width)^2)
+    com_over_feet_gate_cos: float = 0.7  # com_over_feet counts within ~45 deg of upright
 
     def mirrored(self) -> StandDanceConfig:
         """The mirrored task: fixed commands mirrored (v_y and the heading offset
@@ -99,6 +104,11 @@ class StandDance(LeggedTask):
             Term("upright", w.upright, lambda: R.upright(self, lean)),
             Term("lift_up_linear", w.lift_up_linear, lambda: R.lift_up_linear(self)),
             Term("tilt_rate", w.tilt_rate, lambda: R.tilt_rate(self, lean, self.cfg.tilt_rate_gate_cos)),
+            Term(
+                "com_over_feet",
+                w.com_over_feet,
+                lambda: R.com_over_feet(self, lean, self.cfg.com_over_feet_width, self.cfg.com_over_feet_gate_cos),
+            ),
             *R.shared_penalties(self, self.penalised_bodies),
         )
 

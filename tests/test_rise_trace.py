@@ -27,6 +27,18 @@ def test_the_shipped_policy_ends_its_rise_falling_forward():
     assert len(re.findall(r"^step +\d+: pitch", out.stdout, re.M)) > 30, out.stdout  # --trace: env 0's steps
 
 
+def test_gravity_reaches_the_physics():
+    """The shipped policy, made for full gravity, at 0.3 g: thrown off the ground
+    while rising, its episodes end far sooner (the lifted-rear-foot termination)."""
+    lengths = []
+    for gravity in ("1", "0.3"):
+        out = run_script("rise-trace", RUN, "--envs", "2", "--gravity", gravity)
+        assert out.returncode == 0, out.stderr
+        lengths.append(float(re.search(r"episodes last ([\d.]+) steps", out.stdout).group(1)))
+    assert "0.3 g" in out.stdout and lengths[1] < lengths[0] / 2, (lengths, out.stdout)
+
+
 def test_bad_arguments_are_refused_by_name():
-    out = run_script("rise-trace", RUN, "--envs", "0")
-    assert out.returncode != 0 and "--envs must be at least 1" in out.stderr
+    for bad in (("--envs", "0"), ("--gravity", "0")):
+        out = run_script("rise-trace", RUN, *bad)
+        assert out.returncode != 0 and "--envs must be at least 1 and --gravity positive" in out.stderr

@@ -91,7 +91,6 @@ class GravityRelief(AdaptiveScale):
         if not 0 <= cfg.share < 1:
             raise ValueError(f"gravity_relief.share is the part of gravity removed, in [0, 1), got {cfg.share}")
         super().__init__(cfg, cfg.share > 0 and not eval_mode)
-        self._applied: float | None = None  # the factor the sim has
 
     @property
     def factor(self) -> float:
@@ -99,11 +98,9 @@ class GravityRelief(AdaptiveScale):
         return 1.0 - self.cfg.share * self.scale
 
     def apply(self, task: LeggedTask) -> None:
-        """Give the sim the current gravity (written only when it changes)."""
-        if not self.on or self._applied == self.factor:
-            return
-        task.sim.expand("opt.gravity")[:] = self.factor * task.model.opt.gravity
-        self._applied = self.factor
+        """Give the sim the current gravity for the coming control step."""
+        if self.on:
+            task.sim.expand("opt.gravity")[:] = self.factor * task.model.opt.gravity
 
 
 def restart_from_standing(task: LeggedTask, ids: np.ndarray) -> None:

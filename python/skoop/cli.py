@@ -319,7 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="On several processes, GPUs or machines: torchrun --nproc_per_node N -m skoop train ... "
         "(--num-envs is the total over the ranks; README 'Training on several processes').",
     )
-    p.add_argument("--task", help="stand-dance (default), walk-slope or push-door")
+    p.add_argument("--task", help="stand-dance (default), walk-slope, push-door, walk-flat (4 legs, not the paper's)")
     p.add_argument("--algo", help="ppo, ppo-eqic, skoop-nosym-nopred, skoop-nosym, skoop-nopred, skoop (default)")
     p.add_argument("--robot", help="cyberdog2 (default) or go2")
     p.add_argument("--num-envs", type=_at_least(1), dest="num_envs", help="default 64")

@@ -11,6 +11,12 @@ from skoop.envs import TASKS, RslRlVecEnv, make_task, task_config
 from skoop.robots import ROBOTS, get_robot
 
 ALL = sorted(TASKS)
+GETTING_UP = [name for name in ALL if name != "walk-flat"]  # the tasks that start sitting and stand up
+
+
+def random_spread(name):
+    """Random targets wild enough to end episodes: a four-legged stance outlasts small ones."""
+    return 8.0 if name == "walk-flat" else 1.0
 
 
 def small(name, **kw):
@@ -29,9 +35,10 @@ def test_200_random_steps(name, robot):
         "privileged": task.privileged_layout.dim,
         "koopman": task.frame_layout.dim,
     }
+    spread = random_spread(name)
     resets, logs = 0, []
     for _ in range(200):
-        obs, rew, done, time_out, log = task.step(rng.uniform(-1, 1, (8, task.nj)))
+        obs, rew, done, time_out, log = task.step(rng.uniform(-spread, spread, (8, task.nj)))
         assert all(np.all(np.isfinite(v)) for v in obs.values()) and np.all(np.isfinite(rew))
         assert rew.shape == done.shape == (8,) and np.all(rew >= 0)
         resets += done.sum()
@@ -215,9 +222,9 @@ def test_the_log_says_which_termination_ended_each_episode(name):
     of episodes per term comes from those flags (a time-out is a term too)."""
     task = make_task(name, small(name))
     rng = np.random.default_rng(0)
-    seen = {}
+    seen, spread = {}, random_spread(name)
     for _ in range(120):
-        *_, done, time_out, log = task.step(rng.uniform(-1, 1, (8, task.nj)))
+        *_, done, time_out, log = task.step(rng.uniform(-spread, spread, (8, task.nj)))
         if not done.any():
             continue
         fin = task.finished
@@ -259,7 +266,7 @@ def test_a_terminated_episode_is_flagged_by_its_term_only():
     assert ended == {"joint_limit"}
 
 
-@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("name", GETTING_UP)
 def test_termination_thresholds_come_from_the_config(name):
     """Each shared term reads its threshold from cfg.terminations: a joint 0.2 rad
     from where it was, a rear foot 5 cm up and a thigh 4 deg from its limit end

@@ -3,6 +3,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from skoop.envs import TASKS
 from skoop.rl.config import (
     REFERENCE_PPO,
     VARIANTS,
@@ -121,7 +122,7 @@ CPU_PRESETS = sorted((Path(__file__).resolve().parents[2] / "configs" / "cpu").g
 
 
 def test_there_is_a_cpu_preset_per_task():
-    assert [p.stem for p in CPU_PRESETS] == sorted(["stand-dance", "walk-slope", "push-door"])
+    assert [p.stem for p in CPU_PRESETS] == sorted(TASKS)
 
 
 @pytest.mark.parametrize("preset", CPU_PRESETS, ids=[p.stem for p in CPU_PRESETS])

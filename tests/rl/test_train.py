@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch
 
+from skoop.envs import TASKS
 from skoop.rl.config import VARIANTS, apply_overrides, default_config
 from skoop.rl.runner import SkoopRunner, rsl_rl_config
 from skoop.rl.train import EXIT_DIVERGED, EXIT_INTERRUPTED, build, latest_checkpoint, load_config, train
@@ -26,7 +27,7 @@ def tiny(task="stand-dance", algo="skoop", *extra, run_dir=None):
     return cfg
 
 
-@pytest.mark.parametrize("task", ["stand-dance", "walk-slope", "push-door"])
+@pytest.mark.parametrize("task", sorted(TASKS))
 @pytest.mark.parametrize("algo", sorted(VARIANTS))
 def test_every_variant_trains_on_every_task(task, algo, tmp_path):
     cfg = tiny(task, algo, "iterations=2", run_dir=tmp_path)

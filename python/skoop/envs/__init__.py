@@ -10,6 +10,7 @@ from skoop.envs.config import LeggedConfig
 from skoop.envs.legged import LeggedTask
 from skoop.envs.tasks.push_door import PushDoor, PushDoorConfig
 from skoop.envs.tasks.stand_dance import StandDance, StandDanceConfig
+from skoop.envs.tasks.walk_flat import WalkFlat, WalkFlatConfig
 from skoop.envs.tasks.walk_slope import WalkSlope, WalkSlopeConfig
 from skoop.envs.vec_env import RslRlVecEnv
 from skoop.robots import get_robot
@@ -18,6 +19,8 @@ TASKS: dict[str, tuple[type[LeggedTask], type[LeggedConfig]]] = {
     "stand-dance": (StandDance, StandDanceConfig),
     "walk-slope": (WalkSlope, WalkSlopeConfig),
     "push-door": (PushDoor, PushDoorConfig),
+    # not a task of the paper: four-legged walking, a check that skoop learns locomotion at CPU scale
+    "walk-flat": (WalkFlat, WalkFlatConfig),
 }
 
 

@@ -146,6 +146,11 @@ class LeggedTask:
                 out[f"ended_by_contact_{body}"] = touching[:, j].astype(np.float64)
         return out
 
+    def initial_joint_pos(self) -> np.ndarray:
+        """The joint positions an episode starts from (plus noise): sitting, for
+        the tasks that get up from it."""
+        return self.sit_q
+
     def initial_base_height(self) -> float:
         return self.sit_height
 
@@ -312,7 +317,7 @@ class LeggedTask:
         qvel = np.zeros((k, self.model.nv))
         qpos[:, 2] = self.initial_base_height()
         qpos[:, 3:7] = self._initial_orientation(k)
-        qpos[:, 7 : 7 + self.nj] = self.sit_q + self.rng.uniform(-0.1, 0.1, (k, self.nj))
+        qpos[:, 7 : 7 + self.nj] = self.initial_joint_pos() + self.rng.uniform(-0.1, 0.1, (k, self.nj))
         qvel[:, 0:6] = self.rng.uniform(-0.1, 0.1, (k, 6))
         qvel[:, 6 : 6 + self.nj] = self.rng.uniform(-0.1, 0.1, (k, self.nj))
         self.place_robot(ids, qpos)

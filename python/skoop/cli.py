@@ -266,6 +266,7 @@ def cmd_play(args: argparse.Namespace) -> int:
             width=args.width,
             height=args.height,
             seed=args.seed,
+            gif_fps=args.gif_fps,
         )
     except RenderingUnavailable as e:
         print(f"skoop play: {e}", file=sys.stderr)
@@ -448,6 +449,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=_at_least(16), default=640)
     p.add_argument("--height", type=_at_least(16), default=480)
     p.add_argument("--seed", type=_at_least(0), default=0)
+    p.add_argument(
+        "--gif-fps", type=_real(0, inclusive=False), default=25.0, help="a GIF's frames per second (default 25)"
+    )
     p.set_defaults(func=cmd_play)
 
     p = sub.add_parser("check-symmetry", help="check a task's declared mirror symmetry on the real simulation")

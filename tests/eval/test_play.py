@@ -45,6 +45,17 @@ def test_renders_the_doors_to_mp4_and_gif(runs, tmp_path):
     )  # GIF palettes may differ a little
 
 
+def test_a_gif_keeps_the_frames_its_rate_asks_for(runs, tmp_path):
+    run, counts = runs["push-door"], {}
+    for fps in ("25", "12.5"):
+        gif = tmp_path / f"door{fps}.gif"
+        args = ("--seconds", "0.4", "--width", "32", "--height", "24", "--gif-fps", fps, "--video", gif)
+        assert play(run, *args).returncode == 0
+        with imageio.get_reader(gif) as reader:
+            counts[fps] = reader.get_length()
+    assert counts == {"25": 10, "12.5": 5}  # 20 policy steps at 50 Hz: every 2nd, every 4th
+
+
 def test_no_gl_backend_is_a_clear_error(runs, tmp_path):
     res = play(
         runs["push-door"],

@@ -9,6 +9,7 @@ it is imported, so this module imports MuJoCo only after choosing.
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -57,14 +58,18 @@ def choose_gl_backend() -> str:
     )
 
 
-def write_video(frames: list, path: Path, fps: float) -> Path:
-    """MP4 (H.264 through imageio's ffmpeg) or GIF (Pillow), by the file's suffix."""
+GIF_FPS = 25.0  # GIFs play at most ~50 fps; 25 keeps them small
+
+
+def write_video(frames: list, path: Path, fps: float, gif_fps: float = GIF_FPS) -> Path:
+    """MP4 (H.264 through imageio's ffmpeg) or GIF (Pillow), by the file's
+    suffix; a GIF keeps every k-th frame, k the nearest to fps / gif_fps."""
     path.parent.mkdir(parents=True, exist_ok=True)
     suffix = path.suffix.lower()
     if suffix == ".gif":
         from PIL import Image
 
-        step = max(1, int(round(fps / 25)))  # GIFs play at most ~50 fps; 25 keeps them small
+        step = max(1, int(round(fps / gif_fps)))
         images = [Image.fromarray(f) for f in frames[::step]]
         images[0].save(path, save_all=True, append_images=images[1:], duration=int(round(1000 * step / fps)), loop=0)
     elif suffix == ".mp4":
@@ -87,15 +92,18 @@ def play(
     width: int = 640,
     height: int = 480,
     seed: int = 0,
+    gif_fps: float = GIF_FPS,
 ) -> Path:
     """Render `seconds` of the policy; returns the video's path (default
     RUN_DIR/eval/play_<side>.mp4). ``side="both"`` puts the task and its mirror
     image side by side (the same seed, so the same draws mirrored where the
-    task's draws are symmetric)."""
+    task's draws are symmetric). A GIF has about `gif_fps` frames a second."""
     if side not in ("right", "left", "both"):
         raise ValueError(f"--side must be right, left or both, got {side!r}")
     if seconds <= 0 or width < 16 or height < 16:
         raise ValueError("--seconds must be positive and the frame at least 16 x 16 pixels")
+    if not (math.isfinite(gif_fps) and gif_fps > 0):
+        raise ValueError(f"--gif-fps must be a positive number, got {gif_fps}")
     if video is not None and Path(video).suffix.lower() not in VIDEO_SUFFIXES:
         raise ValueError(f"--video must end in .mp4 or .gif, got {Path(video).name}")
     backend = choose_gl_backend()
@@ -111,7 +119,7 @@ def play(
     print(
         f"[play] {run.label}, {' and '.join(sides)}: {len(frames)} frames rendered with MUJOCO_GL={backend}", flush=True
     )
-    return write_video(frames, video, 1.0 / run.policy_dt)
+    return write_video(frames, video, 1.0 / run.policy_dt, gif_fps)
 
 
 def _render(run, side: str, seconds: float, width: int, height: int, seed: int) -> list:

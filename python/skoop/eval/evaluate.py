@@ -8,8 +8,9 @@
   return, command-tracking MSE,
   and the rear-leg gait metrics over the steady-state window [100, 500) steps,
   with a plot of the rear-leg joint angles (left vs right).
-- walk-slope: the training command distribution, mean return, tracking MSE
-  and forward travel.
+- walk-slope and walk-flat: the training command distribution (or fixed
+  commands: ``env.commands.fixed=VX,VY,HEADING_OFFSET``), mean return,
+  tracking MSE and forward travel.
 
 Results go to RUN_DIR/eval/ (JSON, plots, the gait traces).
 """

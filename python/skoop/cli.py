@@ -267,6 +267,7 @@ def cmd_play(args: argparse.Namespace) -> int:
             height=args.height,
             seed=args.seed,
             gif_fps=args.gif_fps,
+            overrides=args.overrides,
         )
     except RenderingUnavailable as e:
         print(f"skoop play: {e}", file=sys.stderr)
@@ -451,6 +452,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_at_least(0), default=0)
     p.add_argument(
         "--gif-fps", type=_real(0, inclusive=False), default=25.0, help="a GIF's frames per second (default 25)"
+    )
+    p.add_argument(
+        "overrides", nargs="*", metavar="key=value", help="settings of the env, e.g. env.commands.fixed=0.5,0,0"
     )
     p.set_defaults(func=cmd_play)
 

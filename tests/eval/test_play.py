@@ -56,6 +56,14 @@ def test_a_gif_keeps_the_frames_its_rate_asks_for(runs, tmp_path):
     assert counts == {"25": 10, "12.5": 5}  # 20 policy steps at 50 Hz: every 2nd, every 4th
 
 
+def test_settings_reach_the_rendered_env(runs, tmp_path):
+    run, gif = runs["walk-slope"], tmp_path / "walk.gif"
+    args = ("--seconds", "0.1", "--width", "32", "--height", "24", "--video", gif)
+    assert play(run, *args, "env.commands.fixed=0.3,0,0").returncode == 0
+    res = play(run, *args, "env.no_such_setting=1")
+    assert res.returncode != 0 and "no_such_setting" in res.stderr
+
+
 def test_no_gl_backend_is_a_clear_error(runs, tmp_path):
     res = play(
         runs["push-door"],

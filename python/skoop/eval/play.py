@@ -13,6 +13,7 @@ import math
 import os
 import subprocess
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 BACKENDS = ("egl", "osmesa")
@@ -93,11 +94,14 @@ def play(
     height: int = 480,
     seed: int = 0,
     gif_fps: float = GIF_FPS,
+    overrides: Sequence[str] = (),
 ) -> Path:
     """Render `seconds` of the policy; returns the video's path (default
     RUN_DIR/eval/play_<side>.mp4). ``side="both"`` puts the task and its mirror
     image side by side (the same seed, so the same draws mirrored where the
-    task's draws are symmetric). A GIF has about `gif_fps` frames a second."""
+    task's draws are symmetric). A GIF has about `gif_fps` frames a second;
+    `overrides` are settings of the env, after the task's evaluation commands
+    (e.g. ``env.commands.fixed=0.5,0,0``), as for ``skoop eval``."""
     if side not in ("right", "left", "both"):
         raise ValueError(f"--side must be right, left or both, got {side!r}")
     if seconds <= 0 or width < 16 or height < 16:
@@ -114,7 +118,7 @@ def play(
     run = load_run(run_dir)
     video = Path(video or run.run_dir / "eval" / f"play_{side}.mp4")
     sides = ("right", "left") if side == "both" else (side,)
-    clips = [_render(run, s, seconds, width, height, seed) for s in sides]
+    clips = [_render(run, s, seconds, width, height, seed, overrides) for s in sides]
     frames = [np.concatenate(f, axis=1) for f in zip(*clips, strict=False)]
     print(
         f"[play] {run.label}, {' and '.join(sides)}: {len(frames)} frames rendered with MUJOCO_GL={backend}", flush=True
@@ -122,7 +126,7 @@ def play(
     return write_video(frames, video, 1.0 / run.policy_dt, gif_fps)
 
 
-def _render(run, side: str, seconds: float, width: int, height: int, seed: int) -> list:
+def _render(run, side: str, seconds: float, width: int, height: int, seed: int, overrides: Sequence[str]) -> list:
     import mujoco
     import numpy as np
 
@@ -132,7 +136,9 @@ def _render(run, side: str, seconds: float, width: int, height: int, seed: int) 
 
     task = make_task(
         run.cfg.task,
-        eval_env_config(run.cfg, 1, seed, mirrored=side == "left", overrides=command_overrides(run.cfg.task)),
+        eval_env_config(
+            run.cfg, 1, seed, mirrored=side == "left", overrides=[*command_overrides(run.cfg.task), *overrides]
+        ),
         run.cfg.robot,
     )
     model = task.model

@@ -24,7 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
 ROOT = REPO / "results" / "cpu" / "runs"
 SWEEPS = REPO / "results" / "cpu" / "sweeps"
 # the runs with a model: the recipe issue's, and the sweeps' headline seeds
-RUNS = sorted(p.parents[1] for p in ROOT.glob("*/*/seed*/eval/eval.json"))
+RUNS = sorted(p.parent for p in ROOT.glob("*/*/seed*/latest.pt"))
 RUNS += sorted(p.parent for p in SWEEPS.glob("*/*/seed*/latest.pt"))
 TASKS = ("stand-dance", "walk-slope", "push-door")
 EPISODES = 16  # per check: a few seconds of CPU for short episodes, under a minute for full ones

@@ -79,7 +79,7 @@ REFERENCE_PPO: dict[tuple[str, str], tuple[float, tuple[int, ...]]] = {
     ("push-door", "ppo"): (2.5e-4, (256, 256, 256)),
     ("push-door", "ppo-eqic"): (2.5e-4, (256, 256, 256)),
     ("push-door", "skoop"): (1e-4, (512, 256, 128)),
-    # not a task of the reference: legged_gym's PPO for every family
+    # not a task of the reference: legged_gym's learning rate (its adaptive schedule is the CPU preset's)
     ("walk-flat", "ppo"): (1e-3, (512, 256, 128)),
     ("walk-flat", "ppo-eqic"): (1e-3, (512, 256, 128)),
     ("walk-flat", "skoop"): (1e-3, (512, 256, 128)),

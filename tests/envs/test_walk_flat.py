@@ -35,6 +35,7 @@ def _air_time_reward(task, airborne_steps, command):
     for touching in [True] + [False] * airborne_steps + [True, True]:
         task.contact_force[:, feet] = 10.0
         task.contact_force[:, feet[0]] = 10.0 if touching else 0.0
+        task._track_feet_air()
         values.append(task._feet_air_time()[0])
     return np.array(values)
 

@@ -152,7 +152,7 @@ class LeggedTask:
         return self.sit_q
 
     def initial_base_height(self) -> float:
-        return self.sit_height
+        return self.start_height
 
     def reset_task(self, ids: np.ndarray) -> None:
         """Task state to draw at reset (commands, objects)."""
@@ -191,7 +191,7 @@ class LeggedTask:
             q: [self.sim.sensor_slice(f"{leg}_foot_{q}") for leg in r.legs] for q in ("pos", "linvel", "angvel")
         }
         self.base_id = m.body(r.base_body).id
-        self.sit_height = self._standing_height(self.sit_q)
+        self.start_height = self._standing_height(self.initial_joint_pos())  # feet on flat ground
         # joint-space reflection for mirroring states and parameters
         perm, signs = r.symmetry.action("sagittal")
         self.joint_perm, self.joint_signs = np.asarray(perm), np.asarray(signs)

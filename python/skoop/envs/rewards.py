@@ -81,6 +81,11 @@ def yaw_frame_velocity(t: LeggedTask) -> np.ndarray:
     return np.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], axis=1)
 
 
+def yaw_rate(t: LeggedTask) -> np.ndarray:
+    """(N,) the base's angular velocity about world z: what a w_z command means."""
+    return rotate(t.base_quat, t.base_ang_vel)[:, 2]
+
+
 def tracking_lin_vel(t: StandDance, lean: float) -> np.ndarray:
     err = t.commands.values[:, :2] - yaw_frame_velocity(t)
     return np.exp(-np.sum(err**2, axis=1) / 0.05) * stand_scale(t, lean)

@@ -9,7 +9,6 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from skoop.envs import rewards as R
-from skoop.envs import rotations as rot
 from skoop.envs import terminations as T
 from skoop.envs.commands import CommandConfig, HeadingCommands
 from skoop.envs.config import LeggedConfig, PenaltyWeights
@@ -140,10 +139,9 @@ class StandDance(LeggedTask):
         """Adds the command-tracking errors: squared v_xy error in the yaw frame
         and squared yaw-rate error against the commanded w_z (sim-to-sim metrics)."""
         v_yaw = R.yaw_frame_velocity(self)
-        w_z = rot.rotate(self.base_quat, self.base_ang_vel)[:, 2]  # yaw rate about world z
         return super().step_metrics() | {
             "v_xy_sq_error": np.sum((self.commands.values[:, :2] - v_yaw) ** 2, axis=1),
-            "w_z_sq_error": (self.commands.yaw_rate(self.heading) - w_z) ** 2,
+            "w_z_sq_error": (self.commands.yaw_rate(self.heading) - R.yaw_rate(self)) ** 2,
         }
 
     def update_curricula(self, ids: np.ndarray, log: dict) -> None:

@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from skoop.envs import rewards as R
-from skoop.envs import rotations as rot
 from skoop.envs import terminations as T
 from skoop.envs.commands import CommandConfig
 from skoop.envs.config import RewardCurriculumConfig
@@ -68,12 +67,12 @@ class WalkFlat(StandDance):
         n = self.num_envs
         self.feet_air = np.zeros((n, len(self.feet)))  # s since each foot last touched
         self.feet_touched = np.zeros((n, len(self.feet)), dtype=bool)  # in contact at the last step
+        # this step's touchdowns and the time in the air that each ended
+        self.feet_landing = np.zeros((n, len(self.feet)), dtype=bool)
+        self.air_at_landing = np.zeros((n, len(self.feet)))
 
     def initial_joint_pos(self) -> np.ndarray:
         return self.default_q
-
-    def initial_base_height(self) -> float:
-        return self._standing_height(self.default_q)
 
     def reset_task(self, ids: np.ndarray) -> None:
         super().reset_task(ids)
@@ -125,24 +124,30 @@ class WalkFlat(StandDance):
         err = self.commands.values[:, :2] - R.yaw_frame_velocity(self)
         return np.exp(-np.sum(err**2, axis=1) / self.cfg.tracking_sigma)
 
-    def _yaw_rate(self) -> np.ndarray:
-        return rot.rotate(self.base_quat, self.base_ang_vel)[:, 2]  # about world z
-
     def _tracking_ang_vel(self) -> np.ndarray:
-        err = self.commands.yaw_rate(self.heading) - self._yaw_rate()
+        err = self.commands.yaw_rate(self.heading) - R.yaw_rate(self)
         return np.exp(-(err**2) / self.cfg.tracking_sigma)
 
-    def _feet_air_time(self) -> np.ndarray:
-        """At each foot's touchdown, its time in the air minus the target: long
-        steps pay, shuffling costs. A contact counts at this step or the last
-        one (MuJoCo's contacts flicker on a landing foot)."""
+    def pre_reward_update(self) -> None:
+        super().pre_reward_update()
+        self._track_feet_air()
+
+    def _track_feet_air(self) -> None:
+        """Each foot's time in the air and this step's touchdowns. A contact
+        counts at this step or the last one (MuJoCo's contacts flicker on a
+        landing foot)."""
         touching = self.contact(tuple(self.feet), 1.0)
         landed = touching | self.feet_touched
         self.feet_touched = touching
         self.feet_air += self.dt
-        first = (self.feet_air > self.dt) & landed
-        paid = np.sum((self.feet_air - self.cfg.air_time_target) * first, axis=1)
+        self.feet_landing = (self.feet_air > self.dt) & landed
+        self.air_at_landing = np.where(self.feet_landing, self.feet_air, 0.0)
         self.feet_air[landed] = 0.0
+
+    def _feet_air_time(self) -> np.ndarray:
+        """At each foot's touchdown, its time in the air minus the target: long
+        steps pay, shuffling costs."""
+        paid = np.sum((self.air_at_landing - self.cfg.air_time_target) * self.feet_landing, axis=1)
         moving = np.linalg.norm(self.commands.values[:, :2], axis=1) > self.cfg.command_deadband
         return paid * moving
 
@@ -154,9 +159,6 @@ class WalkFlat(StandDance):
 
     def termination_terms(self) -> dict[str, np.ndarray]:
         return {"contact": T.banned_contact(self, self.banned_bodies, ())}
-
-    def step_metrics(self) -> dict[str, np.ndarray]:
-        return super().step_metrics() | {"w_z_sq_error": (self.commands.yaw_rate(self.heading) - self._yaw_rate()) ** 2}
 
     def mirror_task_state(self, src: np.ndarray, dst: np.ndarray) -> None:
         super().mirror_task_state(src, dst)

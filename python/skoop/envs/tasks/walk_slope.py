@@ -107,7 +107,7 @@ class WalkSlope(StandDance):
         return slope * np.clip(xy[..., 0] - RAMP_START_X, 0.0, None)
 
     def initial_base_height(self) -> float:
-        return max(self.cfg.terrain.spawn_height, self.sit_height)
+        return max(self.cfg.terrain.spawn_height, self.start_height)
 
     def reset_task(self, ids: np.ndarray) -> None:
         super().reset_task(ids)

@@ -11,12 +11,14 @@ from skoop.envs import TASKS, RslRlVecEnv, make_task, task_config
 from skoop.robots import ROBOTS, get_robot
 
 ALL = sorted(TASKS)
-GETTING_UP = [name for name in ALL if name != "walk-flat"]  # the tasks that start sitting and stand up
+# the tasks that start sitting and get up, within their first allow_contact_steps
+GETTING_UP = [name for name in ALL if task_config(name).allow_contact_steps > 0]
 
 
 def random_spread(name):
-    """Random targets wild enough to end episodes: a four-legged stance outlasts small ones."""
-    return 8.0 if name == "walk-flat" else 1.0
+    """Random targets wild enough to end episodes: a four-legged stance (a task
+    that does not get up) outlasts small ones."""
+    return 1.0 if name in GETTING_UP else 8.0
 
 
 def small(name, **kw):

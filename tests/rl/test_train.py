@@ -75,6 +75,58 @@ def test_the_bootstrap_value_predicts_with_a_sampled_action(tmp_path):
     assert torch.equal(obs["koopman_action"], sampled) and not torch.allclose(sampled, mean)
 
 
+def test_predict_action_mean_makes_the_value_a_function_of_the_state(tmp_path):
+    """With koopman.predict_action=mean the predicted latent reads the policy's
+    mean action, so two draws in the same state get the same value; the replay
+    still gets the actions taken."""
+    runner = build(tiny("stand-dance", "skoop", "koopman.predict_action=mean"), tmp_path)
+    runner.warm_up()
+    alg, k = runner.alg, runner.alg.koopman
+    k.update(0)  # B starts at zero, where no action reaches the latent
+    assert np.abs(k.model.matrices()[1]).max() > 0
+    obs = runner.env.get_observations()
+    values, taken = [], []
+    with torch.inference_mode():
+        mean = alg.actor(obs)
+        for seed in (1, 2):
+            torch.manual_seed(seed)
+            taken.append(alg.act(obs))
+            values.append(alg.transition.values)
+            torch.testing.assert_close(obs["koopman_action"], mean)
+            want = k.model.step(k.model.encode(normalised_by_hand(k, obs["koopman"])), mean)
+            torch.testing.assert_close(obs["koopman_latent"], want)
+        assert not torch.allclose(taken[0], taken[1])
+        torch.testing.assert_close(values[0], values[1])
+        added = []
+        k.add = lambda states, actions, starts: added.append(actions)
+        alg.process_env_step(obs, torch.zeros(8), torch.zeros(8, dtype=torch.bool), {})
+    assert len(added) == 1 and torch.equal(added[0], taken[1])
+    # and the bootstrap value predicts with the mean action too
+    with torch.inference_mode():
+        alg.compute_returns(obs)
+    torch.testing.assert_close(obs["koopman_action"], mean)
+
+
+def test_the_sampled_action_makes_the_value_depend_on_the_draw(tmp_path):
+    """The paper's choice (the default), for contrast with the test above."""
+    runner = build(tiny(), tmp_path)
+    runner.warm_up()
+    runner.alg.koopman.update(0)  # B starts at zero, where no action reaches the latent
+    alg, obs = runner.alg, runner.env.get_observations()
+    values = []
+    with torch.inference_mode():
+        for seed in (1, 2):
+            torch.manual_seed(seed)
+            alg.act(obs)
+            values.append(alg.transition.values)
+    assert not torch.allclose(values[0], values[1])
+
+
+def test_predict_action_must_be_sampled_or_mean():
+    with pytest.raises(ValueError, match="predict_action must be one of"):
+        tiny("stand-dance", "skoop", "koopman.predict_action=median")
+
+
 def test_the_warm_up_fills_the_koopman_replay(tmp_path, capsys):
     runner = build(tiny(), tmp_path)  # 8 envs x 8 steps a rollout; 800 env-steps of replay
     k = runner.alg.koopman

@@ -54,10 +54,17 @@ class KoopmanConfig:
     # touch disjoint state; the result is the same as running them in turn)
     background_update: bool = True
     seed: int = 0
+    # the action u_k in the critic's predicted latent z_{k+1} = A f(x_k) + B u_k:
+    # "sampled", the action taken (METHOD.md 4, the paper's), makes the value of a
+    # state depend on the action drawn in it, so PPO's baseline is action-dependent;
+    # "mean", the policy's mean action at x_k, keeps it a function of the state
+    predict_action: Literal["sampled", "mean"] = "sampled"
 
     def __post_init__(self) -> None:
         if self.kind not in ("cdae", "ecdae"):
             raise ValueError(f"koopman kind must be 'cdae' or 'ecdae', got {self.kind!r}")
+        if self.predict_action not in ("sampled", "mean"):
+            raise ValueError(f"koopman predict_action must be 'sampled' or 'mean', got {self.predict_action!r}")
         if self.loss.norm not in ("squared", "l2"):
             raise ValueError(f"loss norm must be 'squared' or 'l2', got {self.loss.norm!r}")
         for name in (

@@ -1,11 +1,12 @@
 """SKooP on rsl-rl-lib: a PPO subclass that owns the Koopman trainer (the way
 PPO owns RND), and the critic model that reads the Koopman latent.
 
-Data flow per env step: the sampled action u_k is written into the
-observation TensorDict ("koopman_action"), so it is stored with the
+Data flow per env step: the action u_k for the predicted latent (the sampled
+one, or the policy's mean with ``koopman.predict_action=mean``) is written
+into the observation TensorDict ("koopman_action"), so it is stored with the
 observations; the critic computes its latent from x_k ("koopman") and u_k
-with the current autoencoder at rollout time. (x_k, u_k, episode start) go
-into the Koopman replay.
+with the current autoencoder at rollout time. (x_k, the sampled u_k, episode
+start) go into the Koopman replay.
 
 The autoencoder and its normaliser's statistics stay fixed through a rollout
 (its states join the statistics when its update begins, and only the Koopman
@@ -138,7 +139,8 @@ class SkoopPPO(PPO):
         # before the critic reads them (tests/rl/test_ppo.py pins PPO.act)
         self.transition.hidden_states = (self.actor.get_hidden_state(), self.critic.get_hidden_state())
         actions = self.actor(obs, stochastic_output=True).detach()
-        obs[ACTION] = actions  # the predicted latent's input, stored with the observations
+        # the predicted latent's input, stored with the observations
+        obs[ACTION] = self.actor.output_mean.detach() if self._predict_from_mean else actions
         self.transition.actions = actions
         self.transition.values = self.critic(obs).detach()
         self.transition.actions_log_prob = self.actor.get_output_log_prob(actions).detach()
@@ -155,10 +157,14 @@ class SkoopPPO(PPO):
 
     def compute_returns(self, obs: TensorDict) -> None:
         if self.koopman is not None:
-            # the last state's value needs an action for the predicted latent: a
-            # sampled one, as for every stored value (METHOD.md 4)
-            obs[ACTION] = self.actor(obs, stochastic_output=True).detach()
+            # the last state's value needs an action for the predicted latent,
+            # drawn as for every stored value (METHOD.md 4)
+            obs[ACTION] = self.actor(obs, stochastic_output=not self._predict_from_mean).detach()
         super().compute_returns(obs)
+
+    @property
+    def _predict_from_mean(self) -> bool:
+        return self.koopman is not None and self.koopman.cfg.predict_action == "mean"
 
     # --- learning
 

@@ -1,5 +1,6 @@
 """scripts/ship-run: the copy a run is kept as in results/, with and without its model."""
 
+import gzip
 import json
 import shutil
 import subprocess
@@ -24,12 +25,15 @@ def test_a_run_without_its_model_keeps_its_results_naming_the_copy(runs, tmp_pat
     refused = ship(run, dst, "--no-checkpoint")
     assert refused.returncode != 0 and "evaluate the run first" in refused.stderr
     assert main(["eval", str(run), "--episodes", "2", "--num-envs", "2"]) == 0
-    done = ship(run, dst, "--no-checkpoint", "--every", "2")
+    log = tmp_path / "progress.txt"
+    log.write_text("[it     1/2] return 0.1\n[it     2/2] return 0.2\n")
+    done = ship(run, dst, "--no-checkpoint", "--every", "2", "--log", log)
     assert done.returncode == 0, done.stderr
     assert not list(dst.glob("*.pt")) and not (dst / "exported").exists()
     assert yaml.safe_load((dst / "config.yaml").read_text())["run_dir"] == str(dst)
     result = json.loads((dst / "eval" / "eval.json").read_text())
     assert result["run"] == str(dst), "the copied result names the copy, not the training directory"
     assert list(dst.glob("events.out.tfevents.*"))
+    assert gzip.decompress((dst / "train.log.gz").read_bytes()) == log.read_bytes()
     again = ship(run, dst, "--no-checkpoint")
     assert again.returncode != 0 and "is not empty" in again.stderr

@@ -192,6 +192,12 @@ def test_a_resumed_run_has_the_state_it_was_saved_with(tmp_path):
     runner = build(load_config(tmp_path), tmp_path)
     runner.load(str(latest_checkpoint(tmp_path)))
     assert runner.current_learning_iteration == 2
+    # the wall-time curves count on from the learning time so far
+    assert saved["elapsed"]["time"] > 0 and saved["elapsed"]["steps"] == 3 * cfg.num_envs * cfg.ppo.num_steps_per_env
+    assert (runner.logger.tot_time, runner.logger.tot_timesteps) == (
+        saved["elapsed"]["time"],
+        saved["elapsed"]["steps"],
+    )
     assert_same(runner.alg.save(), saved["alg"])
     assert runner.task.training_state() == saved["task"]
     assert torch.equal(torch.get_rng_state(), saved["rng"]["torch"])

@@ -243,6 +243,7 @@ class SkoopRunner(OnPolicyRunner):
         self.stop_request = StopRequest()
         self._rank_states: list[dict] | None = None
         self._last_iteration = -1
+        self._time_before = 0.0
         if self.world.distributed:
             self.task.rank_sum = distributed.RankSum()
             if self.alg.koopman is not None:
@@ -282,6 +283,7 @@ class SkoopRunner(OnPolicyRunner):
     def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
         start = 0 if self.current_learning_iteration is None else self.current_learning_iteration + 1
         self._last_iteration = start + num_learning_iterations - 1
+        self._time_before = self.logger.tot_time  # of the run's earlier processes (a resume)
         if self.world.distributed:
             self._rank_states = distributed.gather_to_main(self._rank_state())
         super().learn(num_learning_iterations, init_at_random_ep_len)
@@ -338,7 +340,7 @@ class SkoopRunner(OnPolicyRunner):
     def _report(self, kw: dict) -> None:
         lg, it = self.logger, kw["it"]
         done = it + 1 - kw["start_it"]
-        per_it = lg.tot_time / max(done, 1)
+        per_it = (lg.tot_time - self._time_before) / max(done, 1)
         eta = per_it * (self.total_iterations - 1 - it)
         ret = lg.step_buffers.get("Training/mean_reward")
         ret_s = f"{np.mean(ret):8.3f}" if ret else "     n/a"
@@ -398,6 +400,9 @@ class SkoopRunner(OnPolicyRunner):
             "iter": self.current_learning_iteration if iteration is None else iteration,
             "task": self.task.training_state(),
             "rng": self._rng_state(),
+            # the learning time and env steps so far, which the "/time" curves and the summary
+            # count on from, so that a resumed run's curves continue rather than restart
+            "elapsed": {"time": float(self.logger.tot_time), "steps": int(self.logger.tot_timesteps)},
         }
         if self.world.distributed:
             # the learner is the same on every rank; the rest as one process with all the envs would hold it
@@ -453,6 +458,9 @@ class SkoopRunner(OnPolicyRunner):
             self.alg.load(alg_state, load_cfg, strict)
         refuse_non_finite(self.alg.actor, Path(path))
         self.current_learning_iteration = state["iter"]
+        elapsed = state.get("elapsed")  # absent from checkpoints written before it was kept
+        if elapsed is not None:
+            self.logger.tot_time, self.logger.tot_timesteps = elapsed["time"], elapsed["steps"]
         self.last_good = {"iter": state["iter"], "alg": copy.deepcopy(self.alg.save(include_replay=False))}
         self.task.load_training_state(self._rank_task_state(state["task"]))
         if rng is None:

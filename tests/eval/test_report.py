@@ -85,3 +85,41 @@ def test_report_needs_runs(tmp_path, capsys):
 def test_find_runs_dedups(runs):
     one = runs["stand-dance"][0]
     assert find_runs([one, one.parent]) == sorted({one, runs["stand-dance"][1]})
+
+
+def write_events(path, name, iterations, seconds, wall0):
+    """A training process's events file: per iteration its learning time, return and the
+    return against whole seconds of learning, as rsl-rl-lib logs them."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    tmp = path / f"writing-{name}"
+    writer = SummaryWriter(str(tmp))
+    for k, (it, sec) in enumerate(zip(iterations, seconds, strict=True)):
+        wall = wall0 + k
+        writer.add_scalar("Performance/learning_time", 0.5, it, walltime=wall)
+        writer.add_scalar("Training/mean_reward", float(it), it, walltime=wall)
+        writer.add_scalar("Training/mean_reward/time", float(it), sec, walltime=wall + 0.001)
+    writer.close()
+    (f,) = tmp.glob("events.out.tfevents.*")
+    f.rename(path / f"events.out.tfevents.{name}.host.1.0")
+    tmp.rmdir()
+
+
+def test_a_resumed_runs_curves_go_on_from_its_checkpoint(tmp_path):
+    """Iterations 0-9, then a resume from iteration 5's checkpoint: the later file's values
+    replace the earlier's from iteration 6, and the learning time goes on from the resume,
+    whether the resumed process counted it from 0 (runs before checkpoints kept it) or from
+    the checkpoint's."""
+    for restarted in (True, False):
+        run = tmp_path / str(restarted)
+        run.mkdir()
+        write_events(run, "1000", range(10), range(1, 11), wall0=1000)  # 1 s an iteration
+        later = range(1, 5) if restarted else range(7, 11)
+        write_events(run, "2000", range(6, 10), later, wall0=2000)
+        s = read_scalars(run)
+        steps, values = s["Training/mean_reward"]
+        assert list(steps) == list(range(10)) and list(values) == list(range(10))
+        seconds, values = s["Training/mean_reward/time"]
+        assert list(seconds) == list(range(1, 11)), restarted
+        assert list(values) == list(range(10))
+

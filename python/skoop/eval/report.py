@@ -58,20 +58,73 @@ def find_runs(paths: list[Path]) -> list[Path]:
     return sorted(set(found))
 
 
-def read_scalars(run_dir: Path, tags: tuple[str, ...] = TAGS) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+# written at every iteration: where a later events file (a resume) starts
+ITERATION_TAG = "Performance/learning_time"
+
+
+def _events_files(run_dir: Path) -> list[Path]:
+    """The run's TensorBoard files in the order they were written (the name's Unix time)."""
+
+    def written(f: Path) -> tuple[int, str]:
+        stamp = f.name.split(".")[3] if f.name.count(".") >= 3 else ""
+        return (int(stamp) if stamp.isdigit() else 0, f.name)
+
+    return sorted(run_dir.glob("events.out.tfevents.*"), key=written)
+
+
+def merged_scalars(run_dir: Path, tags: tuple[str, ...] | None = None) -> dict[str, list[tuple[int, float, float]]]:
+    """Each tag's (step, value, wall time) events, over all of the run's events files.
+
+    A resumed run logs its iterations again from its checkpoint, so a later file replaces an
+    earlier one's events from where it starts. The "/time" curves (steps: whole seconds of
+    learning) restarted at 0 in runs resumed before checkpoints kept the learning time: those
+    go on from the earlier file's time at the resume. (TensorBoard's own reader would drop
+    the earlier file's time curve there, as it purges events that a lower step follows.)
+    """
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
-    acc.Reload()
+    merged: dict[str, list[tuple[int, float, float]]] = {}
+    for f in _events_files(run_dir):
+        acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
+        acc.Reload()
+        names = acc.Tags().get("scalars", [])
+        own = {t: [(e.step, e.value, e.wall_time) for e in acc.Scalars(t)] for t in names if tags is None or t in tags}
+        ref = acc.Scalars(ITERATION_TAG) if ITERATION_TAG in names else []
+        first_it = ref[0].step if ref else None
+        # the earlier files' last iteration before this one starts, and its wall time
+        earlier = [e for e in merged.get(ITERATION_TAG, []) if first_it is not None and e[0] < first_it]
+        resumed_at = earlier[-1][2] if earlier else None
+        for tag, events in own.items():
+            before = merged.get(tag, [])
+            if not before or not events:
+                merged[tag] = before + events
+            elif tag.endswith("/time"):
+                if resumed_at is None:  # no iteration to place the resume at: the later file alone
+                    merged[tag] = events
+                    continue
+                kept = [e for e in before if e[2] <= resumed_at + 1.0]  # written with that iteration
+                offset = kept[-1][0] if kept and events[0][0] < kept[-1][0] else 0
+                merged[tag] = kept + [(step + offset, v, w) for step, v, w in events]
+            else:
+                merged[tag] = [e for e in before if e[0] < events[0][0]] + events
+        if tags is not None and ITERATION_TAG not in own and ref:  # kept for placing the next file
+            merged[ITERATION_TAG] = [e for e in merged.get(ITERATION_TAG, []) if e[0] < ref[0].step] + [
+                (e.step, e.value, e.wall_time) for e in ref
+            ]
+    if tags is not None:
+        merged = {t: v for t, v in merged.items() if t in tags}
+    return merged
+
+
+def read_scalars(run_dir: Path, tags: tuple[str, ...] = TAGS) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Each tag's (steps, values) arrays, over all of the run's events files (merged_scalars)."""
     out = {}
-    for tag in tags:
-        if tag in acc.Tags().get("scalars", []):
-            events = acc.Scalars(tag)
-            steps = np.array([e.step for e in events])
-            values = np.array([e.value for e in events])
-            # a resumed run logs its iterations again from the checkpoint: keep the last value per step
-            uniq, last = np.unique(steps[::-1], return_index=True)
-            out[tag] = (uniq, values[::-1][last])
+    for tag, events in merged_scalars(run_dir, tags).items():
+        steps = np.array([e[0] for e in events])
+        values = np.array([e[1] for e in events])
+        # one value per step (a file may repeat one)
+        uniq, last = np.unique(steps[::-1], return_index=True)
+        out[tag] = (uniq, values[::-1][last])
     return out
 
 

@@ -123,3 +123,30 @@ def test_a_resumed_runs_curves_go_on_from_its_checkpoint(tmp_path):
         assert list(seconds) == list(range(1, 11)), restarted
         assert list(values) == list(range(10))
 
+
+def test_runs_of_one_variant_with_other_settings_are_labelled_apart(tmp_path):
+    from skoop.eval.report import RunRecord, label_runs
+
+    def record(algo, seed, **settings):
+        base = {"algo": algo, "seed": str(seed), "run_dir": f"r/{algo}/{seed}", "koopman.predict_action": "sampled"}
+        return RunRecord(tmp_path, "walk-flat", algo, seed, settings={**base, **settings})
+
+    records = [
+        record("skoop", 0),
+        record("skoop", 1, **{"koopman.predict_action": "mean"}),
+        record("skoop", 2, **{"koopman.predict_action": "mean"}),
+        record("skoop-nopred", 0),  # no predicted latent: the setting does not apply
+        record("ppo", 0, **{"koopman.predict_action": "mean"}),  # no Koopman model at all
+        record("ppo", 1),
+    ]
+    label_runs(records)
+    assert [r.label for r in records] == [
+        "skoop (koopman.predict_action=sampled)",
+        "skoop (koopman.predict_action=mean)",
+        "skoop (koopman.predict_action=mean)",
+        "skoop-nopred",
+        "ppo",
+        "ppo",
+    ]
+    label_runs(records[:1] + records[3:])  # nothing that applies differs: the variants alone
+    assert [r.label for r in records[:1] + records[3:]] == ["skoop", "skoop-nopred", "ppo", "ppo"]

@@ -5,11 +5,14 @@ A RUNS argument is a run directory or any directory above run directories (a
 sweep). Training curves come from each run's TensorBoard log; the evaluation
 tables from the JSON that ``skoop eval``, ``skoop analyze`` and
 ``skoop sim2sim`` left in RUN_DIR/eval/ (missing ones are named, not invented).
+Runs of one task and variant whose settings differ (an override such as
+``koopman.predict_action=mean``) are reported apart, labelled with what differs.
 """
 
 from __future__ import annotations
 
 import json
+import re
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +24,7 @@ from skoop.eval import plots
 from skoop.eval.analyze import ANALYZE_FORMAT
 from skoop.eval.evaluate import GAIT_WINDOW
 from skoop.eval.metrics import format_mean_std
-from skoop.rl.config import VARIANTS, read_settings
+from skoop.rl.config import VARIANTS, flatten, from_dict, read_settings, to_dict
 from skoop.rl.train import checkpointed_iterations
 
 REWARD_TAG = "Training/mean_reward"
@@ -31,6 +34,13 @@ REWARD_TIME_TAG = REWARD_TAG + "/time"
 LENGTH_TIME_TAG = LENGTH_TAG + "/time"
 SUCCESS_TAG = "episode/success"
 TAGS = (REWARD_TAG, LENGTH_TAG, REWARD_TIME_TAG, LENGTH_TIME_TAG, SUCCESS_TAG)
+# Settings that say how long, where or how a run ran, not what it learns: runs that differ only
+# in these are seeds of one experiment.
+RUN_ONLY = frozenset(
+    ("seed", "env.seed", "run_dir", "iterations", "save_interval", "device", "torch_threads", "env.sim_threads")
+    + ("koopman.save_replay",)
+)
+VARIANT_NAMED = frozenset(("algo", "koopman.kind"))  # the label's variant says these already
 
 
 @dataclass
@@ -39,6 +49,8 @@ class RunRecord:
     task: str
     algo: str
     seed: int
+    settings: dict[str, str] = field(default_factory=dict)  # the config as key -> value, defaults filled in
+    label: str = ""  # the variant and, where runs of one variant differ, how (set by `label_runs`)
     results: dict[str, dict] = field(default_factory=dict)  # eval, eval_ood, analyze, sim2sim
     scalars: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
@@ -134,7 +146,7 @@ RESULT_FORMATS = {"analyze": ANALYZE_FORMAT}
 
 def load_record(run_dir: Path) -> RunRecord:
     cfg = read_settings(run_dir / "config.yaml", "the run's config")
-    rec = RunRecord(run_dir, cfg["task"], cfg["algo"], int(cfg["seed"]))
+    rec = RunRecord(run_dir, cfg["task"], cfg["algo"], int(cfg["seed"]), settings=_settings(cfg), label=cfg["algo"])
     for name in ("eval", "eval_ood", "analyze", "sim2sim"):
         path = run_dir / "eval" / f"{name}.json"
         if path.is_file():
@@ -143,6 +155,39 @@ def load_record(run_dir: Path) -> RunRecord:
                 rec.results[name] = result
     rec.scalars = read_scalars(run_dir)
     return rec
+
+
+def _settings(cfg: dict) -> dict[str, str]:
+    """A run's config as flat key -> value, with the defaults of settings its skoop did not
+    have yet filled in (so that runs written before a setting existed compare as its default)."""
+    try:
+        cfg = to_dict(from_dict(cfg))
+    except (KeyError, TypeError, ValueError):  # a setting since removed: compare what was written
+        pass
+    return dict(item.split("=", 1) for item in flatten(cfg))
+
+
+def _applies(algo: str, key: str) -> bool:
+    """Whether a setting can change what a run of this variant learns (the Koopman settings
+    only where there is a Koopman model, the predicted latent's only where it is predicted)."""
+    variant = VARIANTS.get(algo)
+    if variant is None or not key.startswith("koopman."):
+        return True
+    return variant.koopman is not None and (key != "koopman.predict_action" or variant.predict)
+
+
+def label_runs(records: list[RunRecord]) -> None:
+    """Label each run by its variant and, where the runs of a task differ in settings (other
+    than RUN_ONLY) that apply to it, by its values of them: "skoop (koopman.predict_action=mean)"."""
+    by_task: dict[str, list[RunRecord]] = defaultdict(list)
+    for r in records:
+        by_task[r.task].append(r)
+    for rs in by_task.values():
+        keys = sorted({k for r in rs for k in r.settings} - RUN_ONLY - VARIANT_NAMED)
+        differ = [k for k in keys if len({r.settings.get(k) for r in rs if _applies(r.algo, k)}) > 1]
+        for r in rs:
+            own = [f"{k}={r.settings.get(k)}" for k in differ if _applies(r.algo, k)]
+            r.label = r.algo + (f" ({', '.join(own)})" if own else "")
 
 
 def _get(d: dict | None, *keys):
@@ -190,9 +235,15 @@ def _sides(records: list[RunRecord], *keys, scale: float = 1.0, digits: int = 3)
     return f"{right} / {left}"
 
 
-def _order(algos) -> list[str]:
+def _order(algos: dict[str, list[RunRecord]]) -> list[str]:
+    """Labels in the order of VARIANTS, a variant's differing runs by label."""
     known = list(VARIANTS)
-    return sorted(algos, key=lambda a: known.index(a) if a in known else len(known))
+    return sorted(algos, key=lambda a: (known.index(algos[a][0].algo) if algos[a][0].algo in known else len(known), a))
+
+
+def _file_name(label: str) -> str:
+    """A label as part of a file name: "skoop (koopman.predict_action=mean)" -> "skoop_koopman.predict_action-mean"."""
+    return re.sub(r"_+", "_", re.sub(r"[^A-Za-z0-9.-]", "_", label.replace("=", "-"))).strip("_")
 
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
@@ -224,10 +275,11 @@ def report(paths: list[Path], out: Path, paper: bool = False) -> Path:
     """Write out/report.md and its PNGs; returns the Markdown's path. With
     `paper`, the paper's published numbers (eval/paper.py) stand beside ours."""
     records = [load_record(p) for p in find_runs(paths)]
+    label_runs(records)
     out.mkdir(parents=True, exist_ok=True)
-    by_task: dict[str, dict[str, list[RunRecord]]] = defaultdict(lambda: defaultdict(list))
+    by_task: dict[str, dict[str, list[RunRecord]]] = defaultdict(lambda: defaultdict(list))  # task, label
     for r in records:
-        by_task[r.task][r.algo].append(r)
+        by_task[r.task][r.label].append(r)
     md = [
         "# skoop report",
         "",
@@ -333,7 +385,7 @@ def report(paths: list[Path], out: Path, paper: bool = False) -> Path:
                             [str(j) for j in d["joints"]],
                             float(d["dt"]),
                             window,
-                            out / f"{task}_{a}_joint_angles.png",
+                            out / f"{task}_{_file_name(a)}_joint_angles.png",
                             f"{task} / {a} (seed {r0.seed}): rear legs, env {env}",
                         )
                         md += [f"![{a} joint angles]({png.name})", ""]
@@ -362,7 +414,12 @@ def report(paths: list[Path], out: Path, paper: bool = False) -> Path:
             if paper:  # Table III, by autoencoder kind
                 header += ["paper: \\|λ(A)\\|max", "paper: κ(C)", "paper: rank(C)/n"]
                 rows = [
-                    row + list(PAPER.KOOPMAN.get((task, str(VARIANTS[a].koopman)), ("n/a",) * 3))
+                    row
+                    + list(
+                        PAPER.KOOPMAN.get((task, str(VARIANTS[a].koopman)), ("n/a",) * 3)
+                        if a in VARIANTS
+                        else ("n/a",) * 3
+                    )
                     for a, row in zip(koop, rows, strict=True)
                 ]
             md += (
@@ -396,7 +453,7 @@ def report(paths: list[Path], out: Path, paper: bool = False) -> Path:
                     )
             md += ["Mean squared prediction errors, states in their own units:", ""] + _table(header, rows) + [""]
             if paper and task == "push-door":
-                kinds = sorted({str(VARIANTS[a].koopman) for a in koop})
+                kinds = sorted({str(VARIANTS[algos[a][0].algo].koopman) for a in koop})
                 metrics = list(PAPER.PUSH_DOOR_PREDICTION["ecdae"])
                 rows = [[k] + [PAPER.PUSH_DOOR_PREDICTION[k].get(c, "n/a") for c in metrics] for k in kinds]
                 md += ["The paper's Table IV (push door, 5 seeds, H = 5):", ""]

@@ -100,9 +100,8 @@ def merged_scalars(run_dir: Path, tags: tuple[str, ...] | None = None) -> dict[s
         acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
         acc.Reload()
         names = acc.Tags().get("scalars", [])
-        own = {t: [(e.step, e.value, e.wall_time) for e in acc.Scalars(t)] for t in names if tags is None or t in tags}
-        ref = acc.Scalars(ITERATION_TAG) if ITERATION_TAG in names else []
-        first_it = ref[0].step if ref else None
+        own = {t: [(e.step, e.value, e.wall_time) for e in acc.Scalars(t)] for t in names}
+        first_it = own[ITERATION_TAG][0][0] if own.get(ITERATION_TAG) else None
         # the earlier files' last iteration before this one starts, and its wall time
         earlier = [e for e in merged.get(ITERATION_TAG, []) if first_it is not None and e[0] < first_it]
         resumed_at = earlier[-1][2] if earlier else None
@@ -119,13 +118,7 @@ def merged_scalars(run_dir: Path, tags: tuple[str, ...] | None = None) -> dict[s
                 merged[tag] = kept + [(step + offset, v, w) for step, v, w in events]
             else:
                 merged[tag] = [e for e in before if e[0] < events[0][0]] + events
-        if tags is not None and ITERATION_TAG not in own and ref:  # kept for placing the next file
-            merged[ITERATION_TAG] = [e for e in merged.get(ITERATION_TAG, []) if e[0] < ref[0].step] + [
-                (e.step, e.value, e.wall_time) for e in ref
-            ]
-    if tags is not None:
-        merged = {t: v for t, v in merged.items() if t in tags}
-    return merged
+    return merged if tags is None else {t: v for t, v in merged.items() if t in tags}
 
 
 def read_scalars(run_dir: Path, tags: tuple[str, ...] = TAGS) -> dict[str, tuple[np.ndarray, np.ndarray]]:

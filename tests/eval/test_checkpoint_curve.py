@@ -38,3 +38,12 @@ def test_each_checkpoint_is_evaluated_once_and_a_rerun_resumes(tmp_path):
     assert not list((run / "eval").glob("eval*.json")), "a checkpoint's eval must not stand as the run's"
     other = curve(run, "env.commands.fixed=0,0,0", "--every", "4", "--episodes", "2")
     assert other.returncode != 0 and "holds another evaluation" in other.stderr
+    # the report plots them against iterations
+    from skoop.cli import main
+
+    out = tmp_path / "report"
+    assert main(["report", str(run), "--out", str(out)]) == 0
+    md = (out / "report.md").read_text()
+    assert "1 run(s) evaluated checkpoint by checkpoint: 2 episodes" in md and "env.commands.fixed=0.5,0,0" in md
+    for png in ("walk-flat_checkpoints_travel.png", "walk-flat_checkpoints_episode.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"]({png})" in md

@@ -140,7 +140,7 @@ RESULT_FORMATS = {"analyze": ANALYZE_FORMAT}
 def load_record(run_dir: Path) -> RunRecord:
     cfg = read_settings(run_dir / "config.yaml", "the run's config")
     rec = RunRecord(run_dir, cfg["task"], cfg["algo"], int(cfg["seed"]), settings=_settings(cfg), label=cfg["algo"])
-    for name in ("eval", "eval_ood", "analyze", "sim2sim"):
+    for name in ("eval", "eval_ood", "analyze", "sim2sim", "checkpoints"):  # checkpoints: scripts/checkpoint-curve
         path = run_dir / "eval" / f"{name}.json"
         if path.is_file():
             result = json.loads(path.read_text())
@@ -264,6 +264,42 @@ def _training_plots(task: str, order: list[str], algos, out: Path) -> list[str]:
     return md
 
 
+def _checkpoint_plots(task: str, order: list[str], algos, out: Path) -> list[str]:
+    """What each checkpoint does (scripts/checkpoint-curve's eval/checkpoints.json), against
+    iterations: the runs evaluated under the first such run's settings."""
+    first = next((r.results["checkpoints"] for a in order for r in algos[a] if "checkpoints" in r.results), None)
+    if first is None:
+        return []
+    settings = first["settings"]
+    md = []
+    for key, name, what in (
+        ("mean_travel_m", "travel", "forward travel per episode [m]"),
+        ("mean_length_s", "episode", "episode length [s]"),
+    ):
+        curves = {
+            a: [
+                (np.array([row["iteration"] for row in rows]), np.array([row[key] for row in rows]))
+                for r in algos[a]
+                if r.results.get("checkpoints", {}).get("settings") == settings
+                for rows in [r.results["checkpoints"]["checkpoints"]]
+            ]
+            for a in order
+        }
+        title = f"{task}, each checkpoint in eval: {' '.join(settings['overrides']) or 'the training settings'}"
+        png = plots.curves_with_bands(curves, out / f"{task}_checkpoints_{name}.png", title, "iteration", what)
+        md.append(f"![checkpoints: {name}]({png.name})")
+    n = sum(r.results.get("checkpoints", {}).get("settings") == settings for rs in algos.values() for r in rs)
+    return [
+        "### Each checkpoint (`scripts/checkpoint-curve`)",
+        "",
+        f"{n} run(s) evaluated checkpoint by checkpoint: {settings['episodes']} episodes, side {settings['side']}, "
+        f"seed {settings['seed']}, settings `{' '.join(settings['overrides']) or 'as trained'}`.",
+        "",
+        " ".join(md),
+        "",
+    ]
+
+
 def report(paths: list[Path], out: Path, paper: bool = False) -> Path:
     """Write out/report.md and its PNGs; returns the Markdown's path. With
     `paper`, the paper's published numbers (eval/paper.py) stand beside ours."""
@@ -304,6 +340,7 @@ def report(paths: list[Path], out: Path, paper: bool = False) -> Path:
         header = ["variant", "seeds", "iterations", "final mean return", "final episode length", "wall time [min]"]
         md += ["### Training", ""] + _table(header, rows) + [""]
         md += _training_plots(task, order, algos, out)
+        md += _checkpoint_plots(task, order, algos, out)
         # evaluation
         if any("eval" in r.results for rs in algos.values() for r in rs):
             if task == "push-door":

@@ -17,11 +17,23 @@ def _pyplot():
     return plt
 
 
+# line plots need few colours: a 64-colour palette PNG is about a quarter of the RGBA one's
+# bytes, which counts where reports are kept in the repository
+PALETTE_COLOURS = 64
+
+
 def _save(fig, path: Path) -> Path:
+    import io
+
+    from PIL import Image  # matplotlib's own dependency
+
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120)
     _pyplot().close(fig)
+    image = Image.open(buf).convert("RGB")
+    image.quantize(colors=PALETTE_COLOURS, method=Image.Quantize.MEDIANCUT).save(path, optimize=True)
     return path
 
 

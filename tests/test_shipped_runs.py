@@ -1,5 +1,5 @@
 """The trained runs kept in results/cpu still behave as recorded, and the
-shipped report is what `skoop report` writes from the shipped sweeps.
+shipped reports are what `skoop report` writes from the shipped runs.
 
 scripts/ship-run evaluates each run as it copies it (eval/eval.json, 64
 episodes a side). Here each run, copied elsewhere (nothing in it may depend
@@ -53,11 +53,18 @@ def test_a_shipped_run_still_behaves_as_recorded(run_dir, tmp_path):
         )
 
 
-def test_the_shipped_report_is_what_skoop_report_writes_from_the_shipped_sweeps(tmp_path, monkeypatch):
+# each shipped report, the runs it is written from and whether it has the paper's columns
+REPORTS = [
+    (REPO / "results" / "cpu", SWEEPS, True),
+    (REPO / "results" / "cpu" / "walk-flat", ROOT / "walk-flat", False),
+]
+
+
+@pytest.mark.parametrize("out, runs, paper", REPORTS, ids=["paper tasks' sweeps", "walk-flat runs"])
+def test_a_shipped_report_is_what_skoop_report_writes_from_its_runs(out, runs, paper, tmp_path, monkeypatch):
     from skoop.eval.report import report
 
     monkeypatch.chdir(REPO)  # the report names runs by the paths it was given
-    written = report([SWEEPS.relative_to(REPO)], tmp_path, paper=True).read_text()
-    assert written == (REPO / "results" / "cpu" / "report.md").read_text(), (
-        "results/cpu/report.md is out of date: skoop report results/cpu/sweeps --out results/cpu --paper"
-    )
+    written = report([runs.relative_to(REPO)], tmp_path, paper=paper).read_text()
+    command = f"skoop report {runs.relative_to(REPO)} --out {out.relative_to(REPO)}" + (" --paper" if paper else "")
+    assert written == (out / "report.md").read_text(), f"{out.relative_to(REPO)}/report.md is out of date: {command}"

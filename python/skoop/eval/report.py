@@ -271,24 +271,24 @@ def _checkpoint_plots(task: str, order: list[str], algos, out: Path) -> list[str
     if first is None:
         return []
     settings = first["settings"]
+
+    def alike(r: RunRecord) -> bool:
+        return r.results.get("checkpoints", {}).get("settings") == settings
+
+    def series(r: RunRecord, key: str) -> tuple[np.ndarray, np.ndarray]:
+        rows = r.results["checkpoints"]["checkpoints"]
+        return np.array([row["iteration"] for row in rows]), np.array([row[key] for row in rows])
+
     md = []
     for key, name, what in (
         ("mean_travel_m", "travel", "forward travel per episode [m]"),
         ("mean_length_s", "episode", "episode length [s]"),
     ):
-        curves = {
-            a: [
-                (np.array([row["iteration"] for row in rows]), np.array([row[key] for row in rows]))
-                for r in algos[a]
-                if r.results.get("checkpoints", {}).get("settings") == settings
-                for rows in [r.results["checkpoints"]["checkpoints"]]
-            ]
-            for a in order
-        }
+        curves = {a: [series(r, key) for r in algos[a] if alike(r)] for a in order}
         title = f"{task}, each checkpoint in eval: {' '.join(settings['overrides']) or 'the training settings'}"
         png = plots.curves_with_bands(curves, out / f"{task}_checkpoints_{name}.png", title, "iteration", what)
         md.append(f"![checkpoints: {name}]({png.name})")
-    n = sum(r.results.get("checkpoints", {}).get("settings") == settings for rs in algos.values() for r in rs)
+    n = sum(alike(r) for rs in algos.values() for r in rs)
     return [
         "### Each checkpoint (`scripts/checkpoint-curve`)",
         "",

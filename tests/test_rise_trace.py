@@ -1,7 +1,7 @@
 """scripts/rise-trace on the shipped stand-dance run: the policy's rise onto the
 rear legs ends leaning forward with the centre of mass ahead of the rear feet and
 moving on forward, a capture point beyond it, and the episode ends soon after
-(README "What was tried")."""
+(docs/bipedal-tasks.md)."""
 
 import re
 

@@ -3,7 +3,7 @@ static stance on nominal physics only with a feedback on trunk pitch that hardly
 depends on how much effort it may spend, thousands of times the policy's own,
 and not under PPO-sized action noise; under the randomisation only a law that
 knows each env's physics holds it, and not through the training's pushes
-(README "What was tried")."""
+(docs/bipedal-tasks.md)."""
 
 import re
 

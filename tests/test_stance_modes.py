@@ -1,5 +1,5 @@
 """scripts/stance-modes on the shipped stand-dance run: its standing robot has a
-fast tipping mode that the actuators barely reach (README "What was tried")."""
+fast tipping mode that the actuators barely reach (docs/bipedal-tasks.md)."""
 
 import re
 

@@ -119,7 +119,7 @@ class GaitPriorConfig:
     targets get a stepping motion on the task's gait clock, the swing-height
     profile its feet_clearance asks for, from `allow_contact_steps` on (growing
     over `ramp_steps`). With point feet, balance on two legs needs steps, and
-    PPO at CPU scale never finds them (README "What was tried"); with this prior
+    PPO at CPU scale never finds them (docs/bipedal-tasks.md); with this prior
     the policy starts out stepping in place and has only to learn where to put
     the feet (at CPU scale it did not: same README section).
     Part of the controller, so evaluation keeps it: a run trained with it is

@@ -86,7 +86,7 @@ class PhysicalParameters:
         # from e = exp(-pi z / sqrt(1 - z^2)): e = 0 -> z = 1 (no bounce). Unlike
         # the reference's PhysX, which bounces only impacts above its threshold
         # (0.5 m/s), this softens resting contacts too, and a high-gain stance on
-        # point feet feels it (README "What was tried", 2026-12-22)
+        # point feet feels it (docs/bipedal-tasks.md, 2026-12-22)
         solref = sim.expand("geom_solref")
         e = np.clip(self.restitution, 1e-6, 0.99)
         z = np.where(self.restitution <= 1e-6, 1.0, -np.log(e) / np.sqrt(np.pi**2 + np.log(e) ** 2))

@@ -1,5 +1,5 @@
 """Three CPU training aids, off in the paper's presets and never on in
-evaluation, because they change the task (README "What was tried"):
+evaluation, because they change the task (docs/bipedal-tasks.md):
 
 - `Assist` (LeggedConfig.assist, AssistConfig): a PD torque on the trunk
   toward the task's upright direction near upright, with a scale that adapts

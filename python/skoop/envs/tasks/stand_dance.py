@@ -25,10 +25,10 @@ class StandDanceRewards(PenaltyWeights):
     upright: float = 1.2
     lift_up_linear: float = 0.8
     # not in the paper (a named task change, off in its presets): a penalty on
-    # tilting near upright, for learning balance at CPU scale (README "What was tried")
+    # tilting near upright, for learning balance at CPU scale (docs/bipedal-tasks.md)
     tilt_rate: float = 0.0
     # not in the paper either (a named task change, off in its presets): pay for
-    # the centre of mass over the rear feet near upright (README "What was tried")
+    # the centre of mass over the rear feet near upright (docs/bipedal-tasks.md)
     com_over_feet: float = 0.0
 
 

@@ -15,6 +15,7 @@ import subprocess
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any, cast
 
 BACKENDS = ("egl", "osmesa")
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -78,8 +79,8 @@ def write_video(frames: list, path: Path, fps: float, gif_fps: float = GIF_FPS) 
 
         with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=8) as writer:
             for f in frames:
-                # imageio's annotations give the v2 writer its base class, which lacks append_data
-                writer.append_data(f)  # type: ignore[attr-defined]
+                # imageio before 2.39 annotates the v2 writer as its base class, which lacks append_data
+                cast(Any, writer).append_data(f)
     else:
         raise ValueError(f"--video must end in .mp4 or .gif, got {path.name}")
     return path

@@ -168,7 +168,8 @@ def test_export_gives_a_plain_module_with_the_same_outputs():
     assert {type(m) for m in plain.modules()} <= {nn.ModuleDict, nn.Sequential, nn.Linear, nn.ELU}
     x = torch.randn(20, obs.dim)
     for key in container:
-        torch.testing.assert_close(plain[key](x), container[key](x), rtol=0, atol=0)
+        # nn.ELU against skoop's ELU: the same function to a float rounding (test_activations)
+        torch.testing.assert_close(plain[key](x), container[key](x), rtol=0, atol=1e-6)
     assert isinstance(container["actor"][0], EquivariantLinear), "export must not modify the original"
 
 

@@ -1,6 +1,7 @@
-"""Equivariant and invariant networks, a symmetric policy distribution, and
-export to plain torch modules."""
+"""Equivariant and invariant networks, a symmetric policy distribution, a CPU-fast
+ELU, and export to plain torch modules."""
 
+from skoop.nn.activations import ELU, use_fast_elu
 from skoop.nn.distributions import TiedGaussianDistribution, std_orbits
 from skoop.nn.equivariant import (
     ACTIVATIONS,
@@ -13,6 +14,7 @@ from skoop.nn.equivariant import (
 
 __all__ = [
     "ACTIVATIONS",
+    "ELU",
     "EquivariantLinear",
     "EquivariantMLP",
     "EquivariantNetwork",
@@ -20,4 +22,5 @@ __all__ = [
     "TiedGaussianDistribution",
     "export_plain",
     "std_orbits",
+    "use_fast_elu",
 ]

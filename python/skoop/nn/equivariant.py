@@ -29,10 +29,11 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from skoop.nn.activations import ELU
 from skoop.symmetry import Rep, SymmetryError
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {
-    "elu": nn.ELU,
+    "elu": ELU,  # nn.ELU's function, fast on the CPU
     "relu": nn.ReLU,
     "selu": nn.SELU,
     "silu": nn.SiLU,
@@ -307,10 +308,13 @@ class InvariantMLP(EquivariantMLP):
 
 
 def export_plain(module: nn.Module) -> nn.Module:
-    """A copy of `module` with every equivariant layer replaced by nn.Linear
-    and every EquivariantMLP by nn.Sequential: same outputs, no symmetry code."""
+    """A copy of `module` with every equivariant layer replaced by nn.Linear,
+    every EquivariantMLP by nn.Sequential and skoop's ELU by nn.ELU: the same outputs
+    (to a float rounding of the activation), no symmetry code, only standard modules."""
     if isinstance(module, EquivariantLinear):
         return module.to_linear()
+    if isinstance(module, ELU):
+        return nn.ELU()
     if isinstance(module, EquivariantMLP):
         return nn.Sequential(*[export_plain(m) for m in module])
     out = copy.deepcopy(module)

@@ -33,6 +33,7 @@ from tensordict import TensorDict
 from skoop import _native
 from skoop.distributed import broadcast_state
 from skoop.koopman import KoopmanConfig, KoopmanTrainer
+from skoop.nn import use_fast_elu
 from skoop.symmetry import Rep
 
 LATENT, ACTION, STATE = "koopman_latent", "koopman_action", "koopman"
@@ -120,6 +121,8 @@ class SkoopPPO(PPO):
                 network["in_rep"] = Rep.direct_sum([base_rep, latent_rep], "critic input")
                 cfg["critic"] = {**cfg["critic"], "network_cfg": network}
         alg = super().construct_algorithm(obs, env, cfg, device)
+        use_fast_elu(alg.actor)  # rsl-rl-lib's nn.ELU is slow on the CPU (skoop.nn.activations)
+        use_fast_elu(alg.critic)
         alg.koopman = trainer
         alg.iteration = 0
         alg._episode_starts = torch.ones(env.num_envs, dtype=torch.bool)

@@ -19,7 +19,9 @@ def test_stand_dance_reps_have_the_task_dimensions():
 
 def test_run_reports_training_and_rollout_for_actor_and_critic():
     results = bench_nn.run(bench_nn.Sizes(batch=16, hidden=(8, 4), repeats=1), progress=lambda _: None)
-    assert len(results) == 4
-    assert all(r.baselines_s["plain MLP"] > 0 and r.time_s > 0 for r in results)
-    assert {r.subject for r in results} == {"EMLP", "invariant MLP"}
+    assert len(results) == 5
+    networks, elu = results[:4], results[4]
+    assert all(r.baselines_s["plain MLP"] > 0 and r.time_s > 0 for r in networks)
+    assert {r.subject for r in networks} == {"EMLP", "invariant MLP"}
+    assert elu.subject == "skoop.nn.ELU" and elu.baselines_s["nn.ELU"] > 0 and "(16, 8)" in elu.case
     torch.set_num_threads(1)

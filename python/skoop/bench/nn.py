@@ -3,7 +3,8 @@
 The actor and critic of the stand-dance task (141 inputs, hidden [512, 256,
 128], 12 actions) at batch 4096: a training step (forward + backward) and a
 rollout step (inference). Plain and equivariant runs alternate so machine
-load hits both alike. Run with ``skoop bench nn``.
+load hits both alike. Then skoop's ELU against torch's nn.ELU (see
+skoop.nn.activations). Run with ``skoop bench nn``.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import torch
 from torch import nn
 
 from skoop.bench.common import Result, paired_median_times, stand_dance_reps
-from skoop.nn import EquivariantMLP, InvariantMLP
+from skoop.nn import ELU, EquivariantMLP, InvariantMLP
 from skoop.nn.equivariant import plain_mlp
 
 
@@ -80,4 +81,33 @@ def run(sizes: Sizes, seed: int = 0, threads: int = 0, progress: Callable[[str],
                     subject=label,
                 )
             )
+    results.append(_elu(sizes, progress))
     return results
+
+
+def _elu(sizes: Sizes, progress: Callable[[str], None]) -> Result:
+    """skoop's ELU against nn.ELU on the first hidden layer's activations, forward and
+    backward: what skoop.nn.activations is for."""
+    progress("[bench nn] ELU forward + backward ...")
+    x = torch.randn(sizes.batch, sizes.hidden[0])
+    grad = torch.randn_like(x)
+
+    def step(act: nn.Module) -> Callable[[], None]:
+        leaf = x.clone().requires_grad_()
+
+        def run() -> None:
+            act(leaf).backward(grad)
+
+        return run
+
+    t_torch, t_skoop = paired_median_times(step(nn.ELU()), step(ELU()), sizes.repeats)
+    ratio = t_skoop / t_torch
+    return Result(
+        case=f"ELU of ({sizes.batch}, {sizes.hidden[0]}), forward + backward, {torch.get_num_threads()} thread(s)",
+        time_s=t_skoop,
+        baselines_s={"nn.ELU": t_torch},
+        goal="faster than nn.ELU (< 1x)",
+        metrics={"ratio_to_nn_elu": ratio},
+        met=ratio < 1.0,
+        subject="skoop.nn.ELU",
+    )

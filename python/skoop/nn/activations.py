@@ -5,9 +5,13 @@ expm1 is some 25 times slower than its exp: with torch 2.16 on this machine's AV
 cores, F.elu of a (1536, 256) batch takes longer than the (1536, 256) x (256, 128)
 product after it, so at the CPU recipe's widths ELU was the largest single cost of a PPO
 update and of a rollout step. :class:`ELU` computes the same function from vectorised
-primitives, relu(x) + exp(min(x, 0)) - 1, and its gradient from the output (1 where
+primitives, max(x, exp(min(x, 0)) - 1), and its gradient from the output (1 where
 y > 0, else y + 1 = exp(x)). It differs from F.elu by one float rounding of
-exp(x) - 1 (at most ~6e-8 in float32). Off the CPU, and while exporting, it is F.elu.
+exp(x) - 1 (at most ~6e-8 in float32). Off the CPU, and while tracing, it is F.elu.
+Measured on this project's machine only (an AMD EPYC, torch 2.16): `skoop bench nn`
+times both wherever it runs. Where torch's kernel is vectorised well, this one's four
+passes over memory may cost a little more than its one; it is chosen always rather than
+by timing, so that a run's numbers do not depend on a measurement.
 
 Every network skoop builds uses it: skoop's own MLPs through ``ACTIVATIONS`` and
 rsl-rl-lib's models through :func:`use_fast_elu`, which swaps their ``nn.ELU`` modules.
@@ -23,7 +27,9 @@ from torch.nn import functional as F
 class _ELUFunction(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x: torch.Tensor) -> torch.Tensor:
-        y = torch.clamp(x, max=0).exp_().sub_(1).add_(F.relu(x))
+        # exp(x) - 1 >= x everywhere, with equality only at 0, so the max picks the right branch
+        y = torch.clamp(x, max=0).exp_().sub_(1)
+        y = torch.maximum(x, y, out=y)
         ctx.save_for_backward(y)
         return y
 

@@ -121,7 +121,7 @@ class GaitPriorConfig:
     over `ramp_steps`). With point feet, balance on two legs needs steps, and
     PPO at CPU scale never finds them (docs/bipedal-tasks.md); with this prior
     the policy starts out stepping in place and has only to learn where to put
-    the feet (at CPU scale it did not: same README section).
+    the feet (at CPU scale it did not: the same document).
     Part of the controller, so evaluation keeps it: a run trained with it is
     evaluated with it. The joint offsets are per robot (the preset sets them):
     for the Cyberdog 2 standing on its rear legs, thigh -0.45 and calf +0.8 rad

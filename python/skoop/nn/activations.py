@@ -1,6 +1,6 @@
 """ELU for training on the CPU.
 
-torch's CPU ELU kernel evaluates expm1 (since torch 2.11), and this vector library's
+torch's CPU ELU kernel evaluates expm1 (pytorch#173968, 2026), and this vector library's
 expm1 is some 25 times slower than its exp: with torch 2.16 on this machine's AVX-512
 cores, F.elu of a (1536, 256) batch takes longer than the (1536, 256) x (256, 128)
 product after it, so at the CPU recipe's widths ELU was the largest single cost of a PPO

@@ -19,6 +19,7 @@ def test_run_reports_ratios_phases_and_the_ceiling():
         m = r.metrics
         assert 0 < m["fraction"] and abs(m["fraction"] - m["steps_per_s"] / m["raw_steps_per_s"]) < 1e-12
         assert m["rollout_steps_per_s"] > m["steps_per_s"], "the rollout alone is faster than the whole iteration"
+        assert m["collect_s"] > 0 and m["learn_s"] > 0
         assert (r.met is not None) == (label == "skoop"), "skoop's share of the ceiling has the goal"
 
 

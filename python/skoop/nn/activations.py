@@ -14,7 +14,8 @@ passes over memory may cost a little more than its one; it is chosen always rath
 by timing, so that a run's numbers do not depend on a measurement.
 
 Every network skoop builds uses it: skoop's own MLPs through ``ACTIVATIONS`` and
-rsl-rl-lib's models through :func:`use_fast_elu`, which swaps their ``nn.ELU`` modules.
+rsl-rl-lib's models through :func:`use_fast_elu`, which swaps their ``nn.ELU`` modules
+(``skoop.rl.ppo.FastEluMLPModel``, the model class that the rsl-rl-lib config names).
 """
 
 from __future__ import annotations

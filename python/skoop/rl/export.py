@@ -19,7 +19,7 @@ from rsl_rl.models import MLPModel
 from rsl_rl.utils import resolve_class
 
 from skoop.envs import LeggedTask, make_task
-from skoop.nn import export_plain, use_fast_elu
+from skoop.nn import export_plain
 from skoop.rl.runner import checkpoint_fits, read_checkpoint, refuse_non_finite, rsl_rl_config
 from skoop.rl.train import latest_checkpoint, load_config
 
@@ -37,7 +37,6 @@ def load_actor(run_dir: Path, checkpoint: Path | None = None) -> tuple[MLPModel,
     actor_class, actor_cfg = resolve_class(rc["actor"])
     with contextlib.redirect_stdout(io.StringIO()):
         actor = actor_class(obs, rc["obs_groups"], "actor", task.nj, **actor_cfg)
-    use_fast_elu(actor)  # as in training (skoop.nn.activations)
     path = checkpoint or latest_checkpoint(run_dir)
     state = read_checkpoint(path, "cpu")
     with checkpoint_fits(path):

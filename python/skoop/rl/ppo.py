@@ -53,8 +53,18 @@ def _join(job) -> None:
         raise KeyboardInterrupt
 
 
-class KoopmanCritic(MLPModel):
-    """rsl-rl-lib's MLPModel whose input group "koopman_latent" is filled by
+class FastEluMLPModel(MLPModel):
+    """rsl-rl-lib's MLPModel with skoop's ELU in place of its nn.ELU, which is slow on the
+    CPU (skoop.nn.activations): the model class of every actor and critic that
+    rsl_rl_config names, so training and evaluation build the same networks."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        use_fast_elu(self)
+
+
+class KoopmanCritic(FastEluMLPModel):
+    """FastEluMLPModel whose input group "koopman_latent" is filled by
     the current Koopman model: z_{k+1} = A f(x_k) + B u_k when ``predict``,
     else z_k = f(x_k); detached. It is computed on every forward, except while
     ``stored_latent_is_current``: SkoopPPO sets that during PPO's epochs, which
@@ -121,8 +131,6 @@ class SkoopPPO(PPO):
                 network["in_rep"] = Rep.direct_sum([base_rep, latent_rep], "critic input")
                 cfg["critic"] = {**cfg["critic"], "network_cfg": network}
         alg = super().construct_algorithm(obs, env, cfg, device)
-        use_fast_elu(alg.actor)  # rsl-rl-lib's nn.ELU is slow on the CPU (skoop.nn.activations)
-        use_fast_elu(alg.critic)
         alg.koopman = trainer
         alg.iteration = 0
         alg._episode_starts = torch.ones(env.num_envs, dtype=torch.bool)

@@ -37,12 +37,12 @@ def rsl_rl_config(cfg: TrainConfig, task: LeggedTask) -> dict:
     v, p, m = cfg.variant, cfg.ppo, cfg.model
     reps: dict[str, Rep] = task.representations(C2) if v.symmetric else {}
     actor: dict[str, Any] = {
-        "class_name": "rsl_rl.models:MLPModel",
+        "class_name": "skoop.rl.ppo:FastEluMLPModel",
         "hidden_dims": list(m.hidden_dims),
         "activation": m.activation,
     }
     critic: dict[str, Any] = {
-        "class_name": "skoop.rl.ppo:KoopmanCritic" if v.koopman else "rsl_rl.models:MLPModel",
+        "class_name": "skoop.rl.ppo:KoopmanCritic" if v.koopman else "skoop.rl.ppo:FastEluMLPModel",
         "hidden_dims": list(m.hidden_dims),
         "activation": m.activation,
     }

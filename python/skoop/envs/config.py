@@ -221,6 +221,19 @@ class LeggedConfig:
     assist: AssistConfig = field(default_factory=AssistConfig)
     gravity_relief: GravityReliefConfig = field(default_factory=GravityReliefConfig)
     gait_prior: GaitPriorConfig = field(default_factory=GaitPriorConfig)
+    # A change of the robot, off in the paper's presets (its feet are points):
+    # each rear foot's sphere becomes a toe, a capsule of the foot's radius
+    # from the foot's centre this far (m) along the foot's x axis, which points
+    # ahead, horizontal, when the calf stands vertical as it does on the rear
+    # legs (and up, clear of the ground, in the four-legged start). The stance
+    # then has a support polygon to hold the centre of mass over, where on
+    # point feet only stepping balances it (docs/bipedal-tasks.md). Unlike the
+    # training aids it stays on in evaluation: it is the robot's body.
+    rear_toe_length: float = 0.0
+    # with a width (m), the toe is instead a flat box that wide and the
+    # foot's diameter thick, beside the foot's sphere (kept as the heel):
+    # a sole whose support also holds the single stance of a step sideways
+    rear_toe_width: float = 0.0
     eval_mode: bool = False  # no pushes, no observation noise, no curricula, no CoM offset
     ood_orientation_deg: float = 0.0  # initial roll, pitch, yaw each + U(+-this) (paper: 15)
     # overrides for robustness tests (None: use the randomisation)

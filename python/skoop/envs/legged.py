@@ -64,6 +64,7 @@ class LeggedTask:
         self.cfg, self.robot = cfg, robot
         self.rng = np.random.default_rng(cfg.seed)
         spec = robot.spec()
+        add_rear_toes(spec, robot, cfg.rear_toe_length, cfg.rear_toe_width)
         self.build_scene(spec)
         self.model = spec.compile()
         cfg.physics.apply(self.model)
@@ -644,6 +645,38 @@ def make_sim(cfg: LeggedConfig, model: mujoco.MjModel) -> BatchedSim:
 
         return BulletSim(model, cfg.num_envs, cfg.sim_threads)  # type: ignore[return-value]  # BatchedSim's interface
     raise ValueError(f"unknown env.engine {cfg.engine!r}: mujoco or bullet")
+
+
+def add_rear_toes(spec: mujoco.MjSpec, robot: RobotSpec, length: float, width: float = 0.0) -> None:
+    """Make each rear foot's collision sphere a capsule of the same radius from
+    the foot's centre `length` m along the foot body's x axis (LeggedConfig.
+    rear_toe_length; 0 keeps the spheres), or, with a `width`, add beside the
+    sphere a flat box that wide over the same span, as thick as the sphere.
+    The geoms keep the foot's class and contact parameters and add no mass
+    (the body's inertial is explicit): only the shape of the contact changes,
+    and the contact sensors, per body, count the toe. A toe rather than a sole centred
+    on the foot: in the four-legged start the foot's x axis points up, and a
+    heel would reach into the ground."""
+    if length < 0 or width < 0:
+        raise ValueError(f"rear_toe_length and rear_toe_width must be >= 0 (m), got {length} and {width}")
+    if width > 0 and length == 0:
+        raise ValueError("rear_toe_width needs a rear_toe_length")
+    if length == 0:
+        return
+    for leg in robot.rear_legs:
+        geom = spec.geom(f"{leg}_foot")
+        if geom is None or geom.type != mujoco.mjtGeom.mjGEOM_SPHERE:
+            raise ValueError(f"robot {robot.name!r}: rear_toe_length needs a sphere geom named {leg}_foot")
+        if width == 0:
+            geom.type = mujoco.mjtGeom.mjGEOM_CAPSULE
+            geom.fromto = [0.0, 0.0, 0.0, length, 0.0, 0.0]
+            continue
+        r = robot.foot_radius
+        sole = spec.body(f"{leg}_foot").add_geom(default=geom.classname)
+        sole.name = f"{leg}_sole"
+        sole.type = mujoco.mjtGeom.mjGEOM_BOX
+        sole.pos = [length / 2, 0.0, 0.0]
+        sole.size = [length / 2, width / 2, r]
 
 
 def add_floor(spec: mujoco.MjSpec, friction: float = 1.0) -> None:

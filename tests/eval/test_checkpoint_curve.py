@@ -30,6 +30,9 @@ def test_each_checkpoint_is_evaluated_once_and_a_rerun_resumes(tmp_path):
     rows = json.loads((run / "eval" / "checkpoints.json").read_text())["checkpoints"]
     assert [r["iteration"] for r in rows] == [0, 2]  # multiples of 4, and the last one up to 3
     assert all(r["mean_length_s"] > 0 and "mean_travel_m" in r for r in rows)
+    # the share of full-length (20 s) episodes, bounded by the mean length
+    assert all(0 <= r["full_length"] <= 1 and r["mean_length_s"] >= 20 * r["full_length"] - 1e-9 for r in rows)
+    assert first.stdout.count("full length") == 2
     (run / "model_0.pt").unlink()  # a rerun keeps what is done and adds the rest
     second = curve(run, *settings)
     assert second.returncode == 0, second.stderr

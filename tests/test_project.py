@@ -38,6 +38,30 @@ def test_ci_runs_the_readme_commands_in_a_venv_of_its_own():
     assert "pip check" in ci
 
 
+def test_a_failure_anywhere_in_a_ci_command_fails_ci(tmp_path):
+    """Under set -e, bash goes on after a command that fails before the last &&
+    of a list (pytest in the test line, once): every && line of .ci/run is
+    followed by its `passed` check, and that check, run as .ci/run defines it,
+    turns a failure in the middle of a list into CI's exit status."""
+    lines = (ROOT / ".ci" / "run").read_text().splitlines()
+    # the commands CI runs (not comments, the optional apt step, conditions)
+    skipped = ("#", "$SUDO", "[")
+    chains = [i for i, line in enumerate(lines) if " && " in line and not line.lstrip().startswith(skipped)]
+    assert chains, "no && line in .ci/run"
+    for i in chains:
+        assert lines[i + 1].startswith("passed "), f".ci/run line {i + 1} ({lines[i].strip()!r}) is not checked"
+    start = next(i for i, line in enumerate(lines) if line.startswith("passed()"))
+    end = next(i for i in range(start, len(lines)) if lines[i] == "}")
+    script = tmp_path / "ci"
+    body = "\n".join(lines[start : end + 1])
+    script.write_text(f"set -euo pipefail\n{body}\ntrue && false && true\npassed 'a list'\necho after\n")
+    done = subprocess.run(["bash", str(script)], capture_output=True, text=True)
+    assert done.returncode == 1 and "FAILED: a list" in done.stdout and "after" not in done.stdout
+    script.write_text(f"set -euo pipefail\n{body}\ntrue && true\npassed 'a list'\necho after\n")
+    done = subprocess.run(["bash", str(script)], capture_output=True, text=True)
+    assert done.returncode == 0 and "after" in done.stdout
+
+
 #: imports that pull in distributions of their own at run time, which no
 #: import statement names: torch.onnx's exporter (skoop export) needs these
 IMPLICIT = {"torch.onnx": ("onnx", "onnxscript")}

@@ -13,6 +13,8 @@ from skoop.envs.symmetry_check import check_symmetry
 from skoop.rl.config import apply_overrides, default_config, preset_overrides
 from skoop.robots import ROBOTS, get_robot
 
+from .test_symmetry_check import check_cfg
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -89,15 +91,7 @@ def test_the_toes_are_clear_of_the_ground_in_the_four_legged_start():
 @pytest.mark.parametrize("width", [0.0, 0.06])
 @pytest.mark.parametrize("task", sorted(TASKS))
 def test_the_task_with_toes_keeps_its_symmetry(task, width):
-    cfg = task_config(task)
-    cfg = dataclasses.replace(
-        cfg,
-        num_envs=12,
-        push_velocity=0.0,
-        rear_toe_length=0.08,
-        rear_toe_width=width,
-        randomization=dataclasses.replace(cfg.randomization, observation_noise=False),
-    )
+    cfg = dataclasses.replace(check_cfg(task), rear_toe_length=0.08, rear_toe_width=width)
     report = check_symmetry(task, task=make_task(task, cfg), steps=8)
     assert report.ok(1e-10), report.table(1e-10)
 

@@ -232,7 +232,7 @@ class LeggedConfig:
     rear_toe_length: float = 0.0
     # with a width (m), the toe is instead a flat box that wide and the
     # foot's diameter thick, beside the foot's sphere (kept as the heel):
-    # a sole whose support also holds the single stance of a step sideways
+    # a sole, whose support is wide as well as long
     rear_toe_width: float = 0.0
     eval_mode: bool = False  # no pushes, no observation noise, no curricula, no CoM offset
     ood_orientation_deg: float = 0.0  # initial roll, pitch, yaw each + U(+-this) (paper: 15)
